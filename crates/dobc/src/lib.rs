@@ -1,0 +1,39 @@
+//! # ftquad-dobc — the paper, as a library
+//!
+//! A. Baldini, R. Felicetti, A. Freddi, S. Longhi, A. Monteriù, *Fault-Tolerant Disturbance
+//! Observer Based Control for Altitude and Attitude Tracking of a Quadrotor* (2018).
+//!
+//! This crate is pure: no I/O, no async, no clock, no heap allocation in a control step.
+//! Everything is `nalgebra` static types over `f64`.
+//!
+//! | paper | here |
+//! |---|---|
+//! | eqs. (1)–(7): model, `f`, `G`, `B` | [`Vehicle`], [`Model`] |
+//! | eqs. (10)–(13), Prop. 1: fault observer (eq. 13 corrected to `ẑ + P`) | [`FaultObserver`] |
+//! | eqs. (25)–(26), Prop. 2: composite DOBC law; plain backstepping without `−ΔF̂` | [`control_law`], [`Law`] |
+//! | Remarks 2–3, condition (31) | [`bounds`] |
+//! | the closed loop at a fixed rate | [`Dobc`], [`StepStatus`] |
+//!
+//! Frames: body axes are FRD (x forward, y right, z down); φ is roll about x, θ pitch about y,
+//! ψ yaw about z (the paper's text swaps the names of φ and θ; eq. (1) does not). `h` is the
+//! altitude, positive up (h = −z_NED). Rotor forces are positive upward (along −z body).
+//!
+//! Ordering conventions: the generalised coordinates are ξ1 = (φ, θ, ψ, h) and
+//! ξ2 = (φ̇, θ̇, ψ̇, ḣ); force vectors are (F1, F2, F3, F4), motors 1..4.
+
+pub mod bounds;
+pub mod kinematics;
+mod control;
+mod model;
+mod observer;
+mod vehicle;
+
+pub use control::{Dobc, Gains, Law, LawOutput, Reference, StepStatus, control_law, saturate};
+pub use model::{MIN_TILT_COSINE, Model, State};
+pub use observer::{Discretisation, FaultObserver};
+pub use vehicle::{Rotor, Spin, Vehicle, VehicleError};
+
+/// Four-vector in the paper's ordering: (φ, θ, ψ, h) for states, motors 1..4 for forces.
+pub type Vec4 = nalgebra::Vector4<f64>;
+/// 4×4 matrix.
+pub type Mat4 = nalgebra::Matrix4<f64>;
