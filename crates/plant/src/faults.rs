@@ -1,0 +1,168 @@
+//! Faults per motor, scheduled in time.
+//!
+//! A fault is a loss of force (the paper's ΔF, negative): ramped in with the quintic smoothstep
+//! over `ramp_s` seconds (so ramped faults have bounded dΔF/dt, Assumption 1), or abrupt when
+//! `ramp_s = 0`. Several events on one motor add up. The applied force is clamped to ≥ 0: a
+//! rotor cannot push down, so the true ΔF never exceeds the command in magnitude.
+
+use dobc::Vec4;
+use dobc::kinematics::smoothstep5;
+
+/// What a fault does to one motor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FaultKind {
+    /// An additive loss in newtons, independent of the command:
+    /// `ΔF = −(bias_n + amp_n sin(omega_rad_s (t − start) + phase_rad)) · ramp(t)`.
+    /// The paper's faults are all of this kind.
+    Offset { bias_n: f64, amp_n: f64, omega_rad_s: f64, phase_rad: f64 },
+    /// Loss of a fraction (0..1) of the commanded force: `ΔF = −fraction · F_cmd · ramp(t)`
+    /// (MAVLink `FAILURE_TYPE_SLOW` with param4 = fraction).
+    Partial { fraction: f64 },
+    /// The rotor produces nothing: `ΔF = −F_cmd · ramp(t)` (`FAILURE_TYPE_OFF`).
+    Total,
+}
+
+/// One scheduled fault on one motor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaultEvent {
+    /// Motor index, 0-based (motor 1 is 0).
+    pub motor: usize,
+    /// Onset time [s].
+    pub start_s: f64,
+    /// Ramp-in duration [s]; 0 for an abrupt fault.
+    pub ramp_s: f64,
+    /// Time from which the fault is gone [s]; `None` for permanent.
+    pub end_s: Option<f64>,
+    /// What the fault does.
+    pub kind: FaultKind,
+}
+
+impl FaultEvent {
+    /// Ramp factor in [0, 1] at time `t_s`.
+    pub fn ramp(&self, t_s: f64) -> f64 {
+        if t_s < self.start_s || self.end_s.is_some_and(|e| t_s >= e) {
+            return 0.0;
+        }
+        if self.ramp_s > 0.0 { smoothstep5((t_s - self.start_s) / self.ramp_s).0 } else { 1.0 }
+    }
+
+    /// ΔF of this event alone at `t_s` for command `force_cmd_n` of its motor (before clamping).
+    pub fn delta_f_n(&self, t_s: f64, force_cmd_n: f64) -> f64 {
+        let r = self.ramp(t_s);
+        if r == 0.0 {
+            return 0.0;
+        }
+        let loss = match self.kind {
+            FaultKind::Offset { bias_n, amp_n, omega_rad_s, phase_rad } => {
+                bias_n + amp_n * (omega_rad_s * (t_s - self.start_s) + phase_rad).sin()
+            }
+            FaultKind::Partial { fraction } => fraction * force_cmd_n.max(0.0),
+            FaultKind::Total => force_cmd_n.max(0.0),
+        };
+        -loss * r
+    }
+}
+
+/// All the faults of a run, in time. Built before the run; [`FaultSchedule::inject`] and
+/// [`FaultSchedule::clear`] change it live (a ground tool's `MAV_CMD_INJECT_FAILURE`).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FaultSchedule {
+    events: Vec<FaultEvent>,
+}
+
+impl FaultSchedule {
+    /// A schedule of the given events.
+    pub fn new(events: Vec<FaultEvent>) -> Self {
+        Self { events }
+    }
+
+    /// The events.
+    pub fn events(&self) -> &[FaultEvent] {
+        &self.events
+    }
+
+    /// The earliest onset, if any: the end of the `pre_fault` window of a report.
+    pub fn first_onset_s(&self) -> Option<f64> {
+        self.events.iter().map(|e| e.start_s).min_by(f64::total_cmp)
+    }
+
+    /// Adds an event (live injection).
+    pub fn inject(&mut self, event: FaultEvent) {
+        self.events.push(event);
+    }
+
+    /// Ends, at `t_s`, every fault on `motor` (0-based), or on all motors when `None`
+    /// (`FAILURE_TYPE_OK`).
+    pub fn clear(&mut self, motor: Option<usize>, t_s: f64) {
+        for e in &mut self.events {
+            if motor.is_none_or(|m| m == e.motor) && e.end_s.is_none_or(|end| end > t_s) {
+                e.end_s = Some(t_s);
+            }
+        }
+    }
+
+    /// Applied forces at `t_s` given the commands: `max(F_cmd + ΣΔF, 0)` per motor.
+    /// Allocation-free.
+    pub fn apply(&self, t_s: f64, force_cmd_n: &Vec4) -> Vec4 {
+        let mut out = *force_cmd_n;
+        for e in &self.events {
+            if e.motor < 4 {
+                out[e.motor] += e.delta_f_n(t_s, force_cmd_n[e.motor]);
+            }
+        }
+        out.map(|f| f.max(0.0))
+    }
+
+    /// True ΔF at `t_s` given the commands, after clamping: `apply − F_cmd`.
+    pub fn delta_f(&self, t_s: f64, force_cmd_n: &Vec4) -> Vec4 {
+        self.apply(t_s, force_cmd_n) - force_cmd_n
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper_motor2() -> FaultEvent {
+        FaultEvent {
+            motor: 1,
+            start_s: 12.0,
+            ramp_s: 1.0,
+            end_s: None,
+            kind: FaultKind::Offset { bias_n: 1.4715, amp_n: 0.0, omega_rad_s: 0.0, phase_rad: 0.0 },
+        }
+    }
+
+    #[test]
+    fn ramped_offset_follows_smoothstep() {
+        let e = paper_motor2();
+        assert_eq!(e.delta_f_n(11.999, 4.9), 0.0);
+        assert!((e.delta_f_n(12.5, 4.9) + 1.4715 * 0.5).abs() < 1e-12);
+        assert_eq!(e.delta_f_n(20.0, 4.9), -1.4715);
+    }
+
+    #[test]
+    fn applied_force_never_negative_and_clear_ends_fault() {
+        let mut s = FaultSchedule::new(vec![FaultEvent {
+            motor: 0,
+            start_s: 1.0,
+            ramp_s: 0.0,
+            end_s: None,
+            kind: FaultKind::Offset { bias_n: 10.0, amp_n: 0.0, omega_rad_s: 0.0, phase_rad: 0.0 },
+        }]);
+        let cmd = Vec4::repeat(4.0);
+        assert_eq!(s.apply(2.0, &cmd)[0], 0.0);
+        assert_eq!(s.delta_f(2.0, &cmd)[0], -4.0);
+        s.clear(Some(0), 3.0);
+        assert_eq!(s.apply(3.0, &cmd)[0], 4.0);
+        assert_eq!(s.apply(2.5, &cmd)[0], 0.0);
+    }
+
+    #[test]
+    fn partial_and_total_scale_with_command() {
+        let p = FaultEvent { motor: 2, start_s: 0.0, ramp_s: 0.0, end_s: None, kind: FaultKind::Partial { fraction: 0.3 } };
+        assert!((p.delta_f_n(1.0, 5.0) + 1.5).abs() < 1e-12);
+        let t = FaultEvent { kind: FaultKind::Total, ..p };
+        assert_eq!(t.delta_f_n(1.0, 5.0), -5.0);
+    }
+}

@@ -1,0 +1,57 @@
+//! # ftquad-plant — the physics
+//!
+//! Pure: no I/O, no clock, no allocation per step. Two models share one interface, [`Plant`]:
+//!
+//! - [`PaperPlant`]: the paper's model, eq. (1)/(7), exactly, for reproduction;
+//! - [`RigidBody`]: a 6-DoF rigid body (quaternion attitude, NED position/velocity, body rates
+//!   with gyroscopic coupling, thrust and yaw torque per rotor from the vehicle geometry,
+//!   optional first-order motor lag, ground contact, wind).
+//!
+//! Both integrate with classical RK4 over one step with the commanded forces held
+//! (zero-order hold); faults ([`FaultSchedule`]) are evaluated at the RK4 stage times.
+
+mod faults;
+mod paper;
+
+pub use faults::{FaultEvent, FaultKind, FaultSchedule};
+pub use paper::PaperPlant;
+
+use dobc::Vec4;
+use dobc::kinematics::RigidState;
+use nalgebra::Vector3;
+
+/// What the plant knows at a sample: the truth, for the sim link and the truth log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Truth {
+    /// Sim time [s].
+    pub time_s: f64,
+    /// Rigid-body state (NED / FRD).
+    pub state: RigidState,
+    /// Specific force (accelerometer reading without noise) in FRD [m/s²].
+    pub specific_force_frd_m_s2: Vector3<f64>,
+    /// Forces commanded over the step that ended at `time_s` (held into the next one until a
+    /// new command arrives) [N], motors 1..4.
+    pub force_cmd_n: Vec4,
+    /// Forces the rotors produce at `time_s` with that command, after faults and motor lag [N].
+    pub force_applied_n: Vec4,
+    /// True fault ΔF at `time_s` for that command (after clamping the applied force to ≥ 0)
+    /// [N]; ≤ 0 for losses.
+    pub delta_f_n: Vec4,
+    /// The vehicle rests on the ground.
+    pub on_ground: bool,
+}
+
+/// A simulated vehicle.
+pub trait Plant {
+    /// The current truth.
+    fn truth(&self) -> Truth;
+    /// Sim time [s].
+    fn time_s(&self) -> f64;
+    /// Integrates over `[t, t + dt_s]` with `force_cmd_n` held (zero-order hold), by RK4.
+    /// Non-finite commands are treated as zero force (a dead motor), never propagated.
+    fn step(&mut self, dt_s: f64, force_cmd_n: &Vec4);
+    /// The faults applied by this plant; mutable for live injection.
+    fn faults_mut(&mut self) -> &mut FaultSchedule;
+    /// The faults applied by this plant.
+    fn faults(&self) -> &FaultSchedule;
+}
