@@ -8,13 +8,20 @@
 //!   optional first-order motor lag, ground contact, wind).
 //!
 //! Both integrate with classical RK4 over one step with the commanded forces held
-//! (zero-order hold); faults ([`FaultSchedule`]) are evaluated at the RK4 stage times.
+//! (zero-order hold); faults ([`FaultSchedule`]) are evaluated at the RK4 stage times. Both are
+//! usable as `Box<dyn Plant + Send>`.
+//!
+//! [`sensors`] turns a [`Truth`] into noisy, seeded, deterministic sensor readings
+//! (`HIL_SENSOR`) and a noisy state estimate (`ODOMETRY`).
 
 mod faults;
 mod paper;
+mod rigid_body;
+pub mod sensors;
 
 pub use faults::{FaultEvent, FaultKind, FaultSchedule};
 pub use paper::PaperPlant;
+pub use rigid_body::{MAX_SUBSTEPS, RigidBody, RigidBodyError, RigidBodyOptions};
 
 use dobc::Vec4;
 use dobc::kinematics::RigidState;
