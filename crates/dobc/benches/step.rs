@@ -5,7 +5,10 @@ use std::hint::black_box;
 
 fn bench_step(c: &mut Criterion) {
     let model = Model::paper();
-    let state = State::new(Vec4::new(0.05, -0.02, 0.01, 4.9), Vec4::new(0.01, 0.02, -0.01, 0.1));
+    let state = State::new(
+        Vec4::new(0.05, -0.02, 0.01, 4.9),
+        Vec4::new(0.01, 0.02, -0.01, 0.1),
+    );
     let reference = Reference {
         pos: Vec4::new(0.04, -0.01, 0.0, 5.0),
         vel: Vec4::new(0.0, 0.01, 0.0, 0.2),

@@ -19,7 +19,10 @@ pub fn rho_b(model: &Model) -> f64 {
 pub fn rho_g(model: &Model) -> f64 {
     let v = model.vehicle();
     let [ix, iy, iz] = v.inertia_kg_m2;
-    (v.arm_m / ix).max(v.arm_m / iy).max(1.0 / iz).max(1.0 / v.mass_kg)
+    (v.arm_m / ix)
+        .max(v.arm_m / iy)
+        .max(1.0 / iz)
+        .max(1.0 / v.mass_kg)
 }
 
 /// Eq. (22): `B_ε = 2ε / sqrt(4 ε ρ_A − ρ_ΔF²)`, defined for ε in `(ρ_ΔF² / (4 ρ_A), ∞)`.
@@ -42,7 +45,9 @@ pub fn remark2_bound(rho_df: f64, rho_a: f64) -> f64 {
 /// Remark 3, eq. (24): the transient bound on `‖e_Δ(t)‖` given `‖e(t0)‖` and `t − t0`.
 pub fn remark3_bound(e0_norm: f64, rho_df: f64, rho_a: f64, elapsed_s: f64) -> f64 {
     let b2 = (rho_df / rho_a).powi(2);
-    ((e0_norm * e0_norm - b2) * (-rho_a * elapsed_s).exp() + b2).max(0.0).sqrt()
+    ((e0_norm * e0_norm - b2) * (-rho_a * elapsed_s).exp() + b2)
+        .max(0.0)
+        .sqrt()
 }
 
 /// Left-hand side of condition (31): `ρ_K2 − ρ_G² ρ_B² ρ_ΔF² / (4 ρ_A² ε_c)`. The tracking
@@ -54,7 +59,10 @@ pub fn condition31_margin(model: &Model, gains: &Gains, rho_df: f64, epsilon_c: 
 
 /// `α_c` of eq. (32): `min{ρ_K1, condition31_margin}`; positive when Prop. 2 applies.
 pub fn alpha_c(model: &Model, gains: &Gains, rho_df: f64, epsilon_c: f64) -> f64 {
-    gains.k1.min().min(condition31_margin(model, gains, rho_df, epsilon_c))
+    gains
+        .k1
+        .min()
+        .min(condition31_margin(model, gains, rho_df, epsilon_c))
 }
 
 /// Steady-state tracking error of plain backstepping under a constant fault ΔF (NOTES.md):

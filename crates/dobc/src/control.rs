@@ -1,9 +1,9 @@
 //! The composite DOBC law of Proposition 2, eqs. (25)–(26), plain backstepping beside it, and
 //! the fixed-rate step that ties observer and law together.
 
-use crate::model::{Model, State};
-use crate::observer::{Discretisation, FaultObserver};
 use crate::Vec4;
+use crate::model::{Model, State};
+use crate::observer::{FaultObserver, MAX_A_DT};
 
 /// Controller and observer gains: the diagonals of K1, K2 (eqs. 25–26) and A (eq. 11).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -28,7 +28,20 @@ impl Gains {
 
     /// True when every gain is finite and strictly positive (K1, K2, A positive definite).
     pub fn is_valid(&self) -> bool {
-        self.k1.iter().chain(self.k2.iter()).chain(self.a.iter()).all(|g| g.is_finite() && *g > 0.0)
+        self.k1
+            .iter()
+            .chain(self.k2.iter())
+            .chain(self.a.iter())
+            .all(|g| g.is_finite() && *g > 0.0)
+    }
+
+    /// [`Gains::is_valid`] and, for a loop period `dt_s`, every `aᵢ dt ≤` [`MAX_A_DT`] so the
+    /// discrete observer is stable and non-oscillating.
+    pub fn is_valid_for(&self, dt_s: f64) -> bool {
+        self.is_valid()
+            && dt_s.is_finite()
+            && dt_s > 0.0
+            && self.a.iter().all(|a| a * dt_s <= MAX_A_DT)
     }
 }
 
@@ -52,12 +65,20 @@ pub struct Reference {
 impl Reference {
     /// Holds `pos` with zero derivatives.
     pub fn hold(pos: Vec4) -> Self {
-        Self { pos, vel: Vec4::zeros(), acc: Vec4::zeros() }
+        Self {
+            pos,
+            vel: Vec4::zeros(),
+            acc: Vec4::zeros(),
+        }
     }
 
     /// True when every component is finite.
     pub fn is_finite(&self) -> bool {
-        self.pos.iter().chain(self.vel.iter()).chain(self.acc.iter()).all(|v| v.is_finite())
+        self.pos
+            .iter()
+            .chain(self.vel.iter())
+            .chain(self.acc.iter())
+            .all(|v| v.is_finite())
     }
 }
 
@@ -100,7 +121,13 @@ pub struct LawOutput {
 /// ```
 ///
 /// Pass `df_hat = 0` for plain backstepping.
-pub fn control_law(model: &Model, gains: &Gains, state: &State, reference: &Reference, df_hat: &Vec4) -> LawOutput {
+pub fn control_law(
+    model: &Model,
+    gains: &Gains,
+    state: &State,
+    reference: &Reference,
+    df_hat: &Vec4,
+) -> LawOutput {
     let s1 = state.xi1 - reference.pos;
     let s2 = state.xi2 - reference.vel + gains.k1.component_mul(&s1);
     let v = -model.f(&state.xi2) + reference.acc
@@ -165,23 +192,28 @@ pub struct Dobc {
     gains: Gains,
     law: Law,
     observer: FaultObserver,
-    disc: Discretisation,
+    dt_s: f64,
     last: StepStatus,
 }
 
 impl Dobc {
-    /// A controller for `model` with `gains` (which must satisfy [`Gains::is_valid`]) at loop
-    /// period `dt_s`, observer initialised so that ΔF̂ = 0 at `initial`.
+    /// A controller for `model` with `gains` at loop period `dt_s`, observer initialised so that
+    /// ΔF̂ = 0 at `initial`. Precondition: `gains.is_valid_for(dt_s)` (checked where gains
+    /// enter: scenario files and parameters); violated, the observer may oscillate.
     pub fn new(model: Model, gains: Gains, law: Law, dt_s: f64, initial: &State) -> Self {
         let observer = FaultObserver::new(&model, &gains.a, initial);
         let hover = Vec4::repeat(model.vehicle().hover_force_n());
         Self {
-            disc: Discretisation::new(&gains.a, dt_s),
+            dt_s,
             model,
             gains,
             law,
             observer,
-            last: StepStatus { force_n: hover, force_demand_n: hover, ..StepStatus::default() },
+            last: StepStatus {
+                force_n: hover,
+                force_demand_n: hover,
+                ..StepStatus::default()
+            },
         }
     }
 
@@ -199,7 +231,8 @@ impl Dobc {
         };
         let out = control_law(&self.model, &self.gains, state, reference, &compensation);
         let (force_n, saturated) = saturate(&out.force_n, self.model.vehicle().force_max_n);
-        self.observer.advance(&self.model, &a, &self.disc, state, &force_n);
+        self.observer
+            .advance(&self.model, &a, self.dt_s, state, &force_n);
         self.last = StepStatus {
             df_hat,
             s1: out.s1,
@@ -229,7 +262,7 @@ impl Dobc {
 
     /// The loop period [s].
     pub fn dt_s(&self) -> f64 {
-        self.disc.dt_s
+        self.dt_s
     }
 
     /// The observer.
@@ -249,25 +282,28 @@ impl Dobc {
 
     /// Changes gains from the next step on. Changing A changes P, so the observer state is
     /// shifted to keep the current estimate continuous: ẑ' = ΔF̂(ξ) − P'(ξ) at `state`.
-    /// Invalid gains (see [`Gains::is_valid`]) are refused and `false` returned.
+    /// Invalid gains (see [`Gains::is_valid_for`] at the current period) are refused and
+    /// `false` returned; the old gains stay.
     pub fn set_gains(&mut self, gains: Gains, state: &State) -> bool {
-        if !gains.is_valid() {
+        if !gains.is_valid_for(self.dt_s) {
             return false;
         }
         if gains.a != self.gains.a && state.is_finite() {
             let df = self.observer.estimate(&self.model, &self.gains.a, state);
-            self.observer = FaultObserver::from_z(df - FaultObserver::p(&self.model, &gains.a, state));
+            self.observer =
+                FaultObserver::from_z(df - FaultObserver::p(&self.model, &gains.a, state));
         }
-        self.disc = Discretisation::new(&gains.a, self.disc.dt_s);
         self.gains = gains;
         true
     }
 
-    /// Changes the loop period (must be > 0 and finite).
-    pub fn set_dt(&mut self, dt_s: f64) {
-        if dt_s.is_finite() && dt_s > 0.0 && dt_s != self.disc.dt_s {
-            self.disc = Discretisation::new(&self.gains.a, dt_s);
+    /// Changes the loop period. Refused (returns `false`) unless the gains stay valid for it.
+    pub fn set_dt(&mut self, dt_s: f64) -> bool {
+        if !self.gains.is_valid_for(dt_s) {
+            return false;
         }
+        self.dt_s = dt_s;
+        true
     }
 
     /// Restarts the observer with a zero estimate at `state` (e.g. on arming).

@@ -59,7 +59,11 @@ pub fn body_rates_from_euler(phi: f64, theta: f64, rates: &Vector3<f64>) -> Vect
     let (sp, cp) = phi.sin_cos();
     let (st, ct) = theta.sin_cos();
     let (dphi, dtheta, dpsi) = (rates.x, rates.y, rates.z);
-    Vector3::new(dphi - dpsi * st, dtheta * cp + dpsi * sp * ct, -dtheta * sp + dpsi * cp * ct)
+    Vector3::new(
+        dphi - dpsi * st,
+        dtheta * cp + dpsi * sp * ct,
+        -dtheta * sp + dpsi * cp * ct,
+    )
 }
 
 /// The paper's state from a rigid-body state.
@@ -74,13 +78,21 @@ pub fn paper_state(s: &RigidState) -> State {
 
 /// A rigid-body state whose paper coordinates are `state`, at horizontal position and velocity
 /// `(north, east)` given.
-pub fn rigid_state(state: &State, north_east_m: [f64; 2], north_east_vel_m_s: [f64; 2]) -> RigidState {
+pub fn rigid_state(
+    state: &State,
+    north_east_m: [f64; 2],
+    north_east_vel_m_s: [f64; 2],
+) -> RigidState {
     let (phi, theta, psi) = (state.xi1[0], state.xi1[1], state.xi1[2]);
     RigidState {
         position_ned_m: Vector3::new(north_east_m[0], north_east_m[1], -state.xi1[3]),
         velocity_ned_m_s: Vector3::new(north_east_vel_m_s[0], north_east_vel_m_s[1], -state.xi2[3]),
         attitude: UnitQuaternion::from_euler_angles(phi, theta, psi),
-        rates_frd_rad_s: body_rates_from_euler(phi, theta, &Vector3::new(state.xi2[0], state.xi2[1], state.xi2[2])),
+        rates_frd_rad_s: body_rates_from_euler(
+            phi,
+            theta,
+            &Vector3::new(state.xi2[0], state.xi2[1], state.xi2[2]),
+        ),
     }
 }
 
@@ -116,7 +128,10 @@ mod tests {
 
     #[test]
     fn paper_state_round_trips_through_rigid_state() {
-        let s = State::new(Vec4::new(0.1, -0.2, 2.5, 3.0), Vec4::new(0.05, 0.1, -0.3, 0.7));
+        let s = State::new(
+            Vec4::new(0.1, -0.2, 2.5, 3.0),
+            Vec4::new(0.05, 0.1, -0.3, 0.7),
+        );
         let back = paper_state(&rigid_state(&s, [1.0, 2.0], [0.0, 0.0]));
         assert!((back.xi1 - s.xi1).norm() < 1e-13, "{:?}", back.xi1 - s.xi1);
         assert!((back.xi2 - s.xi2).norm() < 1e-13, "{:?}", back.xi2 - s.xi2);

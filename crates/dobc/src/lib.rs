@@ -9,7 +9,7 @@
 //! | paper | here |
 //! |---|---|
 //! | eqs. (1)–(7): model, `f`, `G`, `B` | [`Vehicle`], [`Model`] |
-//! | eqs. (10)–(13), Prop. 1: fault observer (eq. 13 corrected to `ẑ + P`) | [`FaultObserver`] |
+//! | eqs. (10)–(13), Prop. 1: fault observer (eq. 13 corrected to `ẑ + P`), forward-Euler discretisation | [`FaultObserver`] |
 //! | eqs. (25)–(26), Prop. 2: composite DOBC law; plain backstepping without `−ΔF̂` | [`control_law`], [`Law`] |
 //! | Remarks 2–3, condition (31) | [`bounds`] |
 //! | the closed loop at a fixed rate | [`Dobc`], [`StepStatus`] |
@@ -22,15 +22,15 @@
 //! ξ2 = (φ̇, θ̇, ψ̇, ḣ); force vectors are (F1, F2, F3, F4), motors 1..4.
 
 pub mod bounds;
-pub mod kinematics;
 mod control;
+pub mod kinematics;
 mod model;
 mod observer;
 mod vehicle;
 
 pub use control::{Dobc, Gains, Law, LawOutput, Reference, StepStatus, control_law, saturate};
 pub use model::{MIN_TILT_COSINE, Model, State};
-pub use observer::{Discretisation, FaultObserver};
+pub use observer::{FaultObserver, MAX_A_DT};
 pub use vehicle::{Rotor, Spin, Vehicle, VehicleError};
 
 /// Four-vector in the paper's ordering: (φ, θ, ψ, h) for states, motors 1..4 for forces.

@@ -28,7 +28,10 @@ impl State {
 
     /// True when every component is finite.
     pub fn is_finite(&self) -> bool {
-        self.xi1.iter().chain(self.xi2.iter()).all(|v| v.is_finite())
+        self.xi1
+            .iter()
+            .chain(self.xi2.iter())
+            .all(|v| v.is_finite())
     }
 }
 
@@ -132,12 +135,18 @@ impl Model {
     /// `dξ2/dt = f(ξ2) + G(ξ1) B (F + ΔF)`, eq. (7), given the force the rotors actually
     /// produce, `F + ΔF`.
     pub fn xi2_dot(&self, state: &State, applied_force_n: &Vec4) -> Vec4 {
-        self.f(&state.xi2) + self.g_diag(&state.xi1).component_mul(&(self.b * applied_force_n))
+        self.f(&state.xi2)
+            + self
+                .g_diag(&state.xi1)
+                .component_mul(&(self.b * applied_force_n))
     }
 
     /// Full state derivative of eq. (7).
     pub fn state_dot(&self, state: &State, applied_force_n: &Vec4) -> State {
-        State { xi1: state.xi2, xi2: self.xi2_dot(state, applied_force_n) }
+        State {
+            xi1: state.xi2,
+            xi2: self.xi2_dot(state, applied_force_n),
+        }
     }
 
     /// The generalised forces `B F` = (τx/l, τy/l, τz, T).

@@ -1,46 +1,12 @@
 //! The fault observer of Proposition 1, eqs. (10)–(13), with the eq. (13) correction.
 
-use crate::model::{Model, State};
 use crate::Vec4;
+use crate::model::{Model, State};
 
-/// Discrete-time coefficients of the observer for one loop period `dt` and gain `A`.
-///
-/// The observer state obeys (eq. 12 with (17) substituted, NOTES.md)
-///
-/// ```text
-/// dẑ/dt = −A ẑ + r(ξ, F),   r = −(∂P/∂ξ1) ξ2 − A B⁻¹ G⁻¹ f(ξ2) − A (F + P)
-/// ```
-///
-/// The loop samples ξ at t_k and holds F_k over [t_k, t_k + dt]. We integrate the linear part
-/// exactly and hold `r` at its sampled value (exponential Euler, per component since A is
-/// diagonal):
-///
-/// ```text
-/// ẑ_{k+1} = Φ ẑ_k + Γ r_k,   Φ = e^{−A dt},   Γ = (I − e^{−A dt}) A⁻¹
-/// ```
-///
-/// This equals forward Euler to first order in `A dt` (for the paper, `A dt = 0.01`) and,
-/// unlike forward Euler, is stable for every `A > 0` and `dt > 0`, so a ground station that sets
-/// a large `DOBC_Ai` cannot make the observer diverge.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Discretisation {
-    /// `e^{−aᵢ dt}` per motor.
-    pub phi: Vec4,
-    /// `(1 − e^{−aᵢ dt}) / aᵢ` per motor [s].
-    pub gamma: Vec4,
-    /// The period these coefficients are for [s].
-    pub dt_s: f64,
-}
-
-impl Discretisation {
-    /// Coefficients for gain diagonal `a` [1/s] (each > 0) and period `dt_s` [s] (> 0).
-    pub fn new(a: &Vec4, dt_s: f64) -> Self {
-        let phi = a.map(|ai| (-ai * dt_s).exp());
-        // (1 − e^{−x})/a computed as −expm1(−x)/a keeps precision for small a dt.
-        let gamma = a.map(|ai| -(-ai * dt_s).exp_m1() / ai);
-        Self { phi, gamma, dt_s }
-    }
-}
+/// Largest `aᵢ · dt` accepted for the observer: forward Euler (see [`FaultObserver::advance`])
+/// is stable for `a dt < 2` and free of sign-alternating error for `a dt ≤ 1`; at 1 kHz this
+/// allows observer bandwidths up to 1000 /s.
+pub const MAX_A_DT: f64 = 1.0;
 
 /// Observer state ẑ (eq. 10: z = ΔF − P(ξ1, ξ2)).
 ///
@@ -55,7 +21,9 @@ pub struct FaultObserver {
 impl FaultObserver {
     /// An observer whose estimate at `state` is exactly zero: ẑ(0) = −P(ξ(0)).
     pub fn new(model: &Model, a: &Vec4, state: &State) -> Self {
-        Self { z_hat: -Self::p(model, a, state) }
+        Self {
+            z_hat: -Self::p(model, a, state),
+        }
     }
 
     /// An observer with a given internal state ẑ.
@@ -89,12 +57,17 @@ impl FaultObserver {
         self.z_hat + Self::p(model, a, state)
     }
 
-    /// The part of dẑ/dt that does not depend on ẑ, `r(ξ, F)` (see [`Discretisation`]).
+    /// The part of dẑ/dt that does not depend on ẑ, `r(ξ, F)`: `dẑ/dt = −A ẑ + r`.
     /// `force_n` is the force the controller actually commanded to the rotors after limiting.
     pub fn drive(model: &Model, a: &Vec4, state: &State, force_n: &Vec4) -> Vec4 {
         let p = Self::p(model, a, state);
-        let f_term = model.b_inv() * model.g_inv_diag(&state.xi1).component_mul(&model.f(&state.xi2));
-        -Self::dp_dxi1_xi2(model, a, state) - a.component_mul(&f_term) - a.component_mul(&(force_n + p))
+        let f_term = model.b_inv()
+            * model
+                .g_inv_diag(&state.xi1)
+                .component_mul(&model.f(&state.xi2));
+        -Self::dp_dxi1_xi2(model, a, state)
+            - a.component_mul(&f_term)
+            - a.component_mul(&(force_n + p))
     }
 
     /// dẑ/dt, eq. (12) with (17) substituted: `−A ẑ + r(ξ, F)`.
@@ -102,9 +75,23 @@ impl FaultObserver {
         -a.component_mul(&self.z_hat) + Self::drive(model, a, state, force_n)
     }
 
-    /// Advances ẑ over one loop period with the state sampled at its start and the force held.
-    pub fn advance(&mut self, model: &Model, a: &Vec4, disc: &Discretisation, state: &State, force_n: &Vec4) {
-        let r = Self::drive(model, a, state, force_n);
-        self.z_hat = disc.phi.component_mul(&self.z_hat) + disc.gamma.component_mul(&r);
+    /// Advances ẑ over one loop period `dt_s` with the state sampled at its start and the
+    /// limited force held: forward Euler, `ẑ_{k+1} = ẑ_k + dt (−A ẑ_k + r(ξ_k, F_k))`.
+    ///
+    /// Why forward Euler and not an exponential integrator: the estimate is
+    /// ΔF̂_{k+1} = ẑ_{k+1} + P(ξ_{k+1}), and the plant's own motion moves P by
+    /// `∫ Ṗ dt = ∫ [(∂P/∂ξ1) ξ2 + A B⁻¹G⁻¹ f] dt + A dt (F_k + ΔF̄)` over the step. With forward
+    /// Euler the `A dt F_k` terms cancel exactly, leaving the discrete twin of eq. (18):
+    ///
+    /// ```text
+    /// e_{k+1} = (1 − A dt) e_k + (ΔF_{k+1} − ΔF_k) + A dt (ΔF_k − ΔF̄) − q_k
+    /// ```
+    ///
+    /// where ΔF̄ is the mean of ΔF over the step and `q_k` the quadrature error of the ξ-only
+    /// terms (O(dt²), ~1e-7 N per step on the paper scenario). Any other weighting of the step
+    /// (e.g. `(1 − e^{−A dt})/A` in place of `dt`) leaves a bias proportional to the hover force
+    /// (≈ A dt / 2 · F ≈ 25 mN in the paper scenario). Requires `aᵢ dt ≤` [`MAX_A_DT`].
+    pub fn advance(&mut self, model: &Model, a: &Vec4, dt_s: f64, state: &State, force_n: &Vec4) {
+        self.z_hat += self.z_dot(model, a, state, force_n) * dt_s;
     }
 }

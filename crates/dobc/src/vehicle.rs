@@ -74,10 +74,26 @@ impl Vehicle {
     /// The "+" layout that reproduces eq. (6): 1 rear CW, 2 right CCW, 3 front CW, 4 left CCW.
     pub fn plus_rotors(arm_m: f64) -> [Rotor; 4] {
         [
-            Rotor { x_m: -arm_m, y_m: 0.0, spin: Spin::Cw },
-            Rotor { x_m: 0.0, y_m: arm_m, spin: Spin::Ccw },
-            Rotor { x_m: arm_m, y_m: 0.0, spin: Spin::Cw },
-            Rotor { x_m: 0.0, y_m: -arm_m, spin: Spin::Ccw },
+            Rotor {
+                x_m: -arm_m,
+                y_m: 0.0,
+                spin: Spin::Cw,
+            },
+            Rotor {
+                x_m: 0.0,
+                y_m: arm_m,
+                spin: Spin::Ccw,
+            },
+            Rotor {
+                x_m: arm_m,
+                y_m: 0.0,
+                spin: Spin::Cw,
+            },
+            Rotor {
+                x_m: 0.0,
+                y_m: -arm_m,
+                spin: Spin::Ccw,
+            },
         ]
     }
 
@@ -86,10 +102,26 @@ impl Vehicle {
     pub fn x_rotors(arm_m: f64) -> [Rotor; 4] {
         let a = arm_m * std::f64::consts::FRAC_1_SQRT_2;
         [
-            Rotor { x_m: a, y_m: a, spin: Spin::Ccw },
-            Rotor { x_m: -a, y_m: -a, spin: Spin::Ccw },
-            Rotor { x_m: a, y_m: -a, spin: Spin::Cw },
-            Rotor { x_m: -a, y_m: a, spin: Spin::Cw },
+            Rotor {
+                x_m: a,
+                y_m: a,
+                spin: Spin::Ccw,
+            },
+            Rotor {
+                x_m: -a,
+                y_m: -a,
+                spin: Spin::Ccw,
+            },
+            Rotor {
+                x_m: a,
+                y_m: -a,
+                spin: Spin::Cw,
+            },
+            Rotor {
+                x_m: -a,
+                y_m: a,
+                spin: Spin::Cw,
+            },
         ]
     }
 
@@ -153,7 +185,10 @@ pub enum VehicleError {
     /// cannot be commanded independently.
     SingularAllocation,
     /// Four rotors at F_max cannot lift the vehicle with margin.
-    CannotHover { force_max_n: f64, hover_force_n: f64 },
+    CannotHover {
+        force_max_n: f64,
+        hover_force_n: f64,
+    },
 }
 
 impl fmt::Display for VehicleError {
@@ -170,7 +205,10 @@ impl fmt::Display for VehicleError {
                 "rotor layout gives a singular allocation matrix B (eq. 6): \
                  roll, pitch, yaw and thrust are not independently controllable"
             ),
-            VehicleError::CannotHover { force_max_n, hover_force_n } => write!(
+            VehicleError::CannotHover {
+                force_max_n,
+                hover_force_n,
+            } => write!(
                 f,
                 "force_max_n = {force_max_n} N is not above the hover force m g / 4 = {hover_force_n} N"
             ),
