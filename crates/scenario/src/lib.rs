@@ -1,0 +1,259 @@
+//! # ftquad-scenario — TOML scenario files, validated
+//!
+//! A scenario says which vehicle flies (Table I of the paper or a custom one), which plant
+//! simulates it (the paper's model (1)/(7) or the 6-DoF rigid body), the controller gains
+//! (K1, K2 of eqs. 25–26, A of eq. 11) and loop rate, the initial state, the C² reference
+//! ξ1d(t), the faults ΔF(t), the sensor noise, how forces map to actuator controls, and the
+//! pass criteria a run is judged by. `docs/scenarios.md` documents every key.
+//!
+//! Loading is in two stages: serde structs mirror the TOML exactly (`raw`, unknown keys
+//! refused), then `validate` checks every value (types, ranges, finiteness, physics) and
+//! builds the typed [`Scenario`]. A refused file gives a [`ScenarioError`] naming the file,
+//! the key (dotted path such as `fault[2].ramp_s`) and the reason.
+//!
+//! Pure: the only I/O is [`Scenario::load`] reading the file. [`Trajectory::eval`] does not
+//! allocate.
+
+mod error;
+mod raw;
+mod trajectory;
+mod validate;
+
+pub use error::{Location, Problem, ScenarioError};
+pub use trajectory::{Harmonic, SmoothStep, Term, Trajectory};
+
+use dobc::{Gains, Law, Model, State, Vehicle};
+use plant::sensors::SensorNoise;
+use plant::{FaultSchedule, PaperPlant, Plant, RigidBody, RigidBodyOptions};
+
+/// The origin string of [`Scenario::paper`].
+pub const EMBEDDED_PAPER_ORIGIN: &str = "<embedded paper scenario>";
+
+/// The text of `scenarios/paper.toml`, embedded at build time.
+pub const PAPER_TOML: &str = include_str!("../../../scenarios/paper.toml");
+
+/// Largest |φd| or |θd| a reference may reach, 60° (Assumption 2 needs |φ|, |θ| < π/2
+/// strictly; NOTES.md correction 3 asks to refuse references beyond the envelope). The bound
+/// checked is [`Trajectory::abs_bound`]; the initial φ, θ are held to the same limit.
+pub const MAX_TILT_RAD: f64 = std::f64::consts::FRAC_PI_3;
+
+/// Loop rates accepted by `controller.rate_hz` [Hz].
+pub const RATE_HZ_RANGE: (f64, f64) = (10.0, 10_000.0);
+
+/// Largest `gain · dt` accepted for every entry of K1, K2 and A. The observer's exponential
+/// Euler step (`dobc::Discretisation`) is stable for any `A dt`, but with `a dt` above 0.5 the
+/// estimate's time constant is under two samples and the zero-order-hold design no longer
+/// describes the loop; the same holds for the backstepping poles set by K1, K2.
+pub const MAX_GAIN_DT: f64 = 0.5;
+
+/// Every valid `criteria.metric`: dotted paths into one RUN object of `metrics.json`
+/// (the `sil` report), arrays expanded as `.0` … `.3` (motors 1..4). Wall-clock figures
+/// (`perf.*`) are deliberately not criteria: they are not deterministic.
+pub const METRIC_PATHS: &[&str] = &[
+    "tracking.pre_fault.phi_deg.rms",
+    "tracking.pre_fault.phi_deg.max_abs",
+    "tracking.pre_fault.theta_deg.rms",
+    "tracking.pre_fault.theta_deg.max_abs",
+    "tracking.pre_fault.psi_deg.rms",
+    "tracking.pre_fault.psi_deg.max_abs",
+    "tracking.pre_fault.h_m.rms",
+    "tracking.pre_fault.h_m.max_abs",
+    "tracking.post_fault.phi_deg.rms",
+    "tracking.post_fault.phi_deg.max_abs",
+    "tracking.post_fault.theta_deg.rms",
+    "tracking.post_fault.theta_deg.max_abs",
+    "tracking.post_fault.psi_deg.rms",
+    "tracking.post_fault.psi_deg.max_abs",
+    "tracking.post_fault.h_m.rms",
+    "tracking.post_fault.h_m.max_abs",
+    "tracking.final_2s_mean.phi_deg",
+    "tracking.final_2s_mean.theta_deg",
+    "tracking.final_2s_mean.psi_deg",
+    "tracking.final_2s_mean.h_m",
+    "fault_estimate.post_fault.rms_n.0",
+    "fault_estimate.post_fault.rms_n.1",
+    "fault_estimate.post_fault.rms_n.2",
+    "fault_estimate.post_fault.rms_n.3",
+    "fault_estimate.post_fault.max_abs_n.0",
+    "fault_estimate.post_fault.max_abs_n.1",
+    "fault_estimate.post_fault.max_abs_n.2",
+    "fault_estimate.post_fault.max_abs_n.3",
+    "force_n.min.0",
+    "force_n.min.1",
+    "force_n.min.2",
+    "force_n.min.3",
+    "force_n.max.0",
+    "force_n.max.1",
+    "force_n.max.2",
+    "force_n.max.3",
+    "saturated_steps",
+];
+
+/// Which plant simulates the vehicle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PlantKind {
+    /// The paper's small-angle model, eq. (1)/(7), exactly ([`plant::PaperPlant`]).
+    Paper,
+    /// The 6-DoF rigid body ([`plant::RigidBody`]) with these options.
+    RigidBody(RigidBodyOptions),
+}
+
+/// How a rotor force maps to the normalised actuator control (`HIL_ACTUATOR_CONTROLS`,
+/// `SERVO_OUTPUT_RAW`) the autopilot sends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OutputMapping {
+    /// `control = F / F_max`.
+    #[default]
+    NormalizedForce,
+    /// `control = ω / ω_max = sqrt(F / F_max)`, since rotor thrust is F = c ω².
+    NormalizedRotorSpeed,
+}
+
+impl OutputMapping {
+    /// The control in [0, 1] for rotor force `force_n` [N] with limit `force_max_n` [N]
+    /// (> 0). Forces outside [0, F_max] are clamped; a non-finite force maps to 0 (no thrust).
+    pub fn to_control(&self, force_n: f64, force_max_n: f64) -> f64 {
+        let x = force_n / force_max_n;
+        if !x.is_finite() {
+            return 0.0;
+        }
+        let x = x.clamp(0.0, 1.0);
+        match self {
+            OutputMapping::NormalizedForce => x,
+            OutputMapping::NormalizedRotorSpeed => x.sqrt(),
+        }
+    }
+
+    /// The rotor force [N] for control `control` (clamped to [0, 1]; non-finite → 0): the
+    /// inverse of [`OutputMapping::to_control`] on [0, F_max].
+    pub fn to_force(&self, control: f64, force_max_n: f64) -> f64 {
+        if !control.is_finite() {
+            return 0.0;
+        }
+        let u = control.clamp(0.0, 1.0);
+        match self {
+            OutputMapping::NormalizedForce => u * force_max_n,
+            OutputMapping::NormalizedRotorSpeed => u * u * force_max_n,
+        }
+    }
+
+    /// The name used in scenario files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            OutputMapping::NormalizedForce => "normalized_force",
+            OutputMapping::NormalizedRotorSpeed => "normalized_rotor_speed",
+        }
+    }
+}
+
+/// A pass criterion on one metric of one controller's run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Criterion {
+    /// Which run it applies to.
+    pub controller: Law,
+    /// Dotted path into a RUN object of `metrics.json`, one of [`METRIC_PATHS`].
+    pub metric: String,
+    /// The metric must be ≥ this.
+    pub min: Option<f64>,
+    /// The metric must be ≤ this.
+    pub max: Option<f64>,
+}
+
+impl Criterion {
+    /// True when `value` satisfies both bounds (a NaN value never passes).
+    pub fn passes(&self, value: f64) -> bool {
+        !value.is_nan() && self.min.is_none_or(|m| value >= m) && self.max.is_none_or(|m| value <= m)
+    }
+}
+
+/// A validated scenario. Build it with [`Scenario::load`], [`Scenario::from_toml_str`] or
+/// [`Scenario::paper`]; every field has been checked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// Short name (`name`).
+    pub name: String,
+    /// Free text (`description`).
+    pub description: String,
+    /// The file it was loaded from, or [`EMBEDDED_PAPER_ORIGIN`].
+    pub origin: String,
+    /// The vehicle (`[vehicle]`).
+    pub vehicle: Vehicle,
+    /// The model built from it (B, B⁻¹ of eq. 6).
+    pub model: Model,
+    /// The plant (`[plant]`).
+    pub plant: PlantKind,
+    /// K1, K2, A (`[controller]`).
+    pub gains: Gains,
+    /// Control loop rate [Hz] (`controller.rate_hz`).
+    pub rate_hz: f64,
+    /// Loop period, `1 / rate_hz` [s].
+    pub dt_s: f64,
+    /// Horizon [s] (`sim.duration_s`).
+    pub duration_s: f64,
+    /// Number of steps, `round(duration_s · rate_hz)`; logged samples are `t_k = k dt` for
+    /// `k = 0 ..= steps`.
+    pub steps: u64,
+    /// ξ(0) (`[initial]`).
+    pub initial: State,
+    /// ξ1d(t) (`[reference.*]`).
+    pub reference: Trajectory,
+    /// ΔF(t) (`[[fault]]`), motors 0-based inside.
+    pub faults: FaultSchedule,
+    /// Sensor and state-estimate noise (`[noise]`).
+    pub noise: SensorNoise,
+    /// Seed of the noise generator (`noise.seed`; 0 when there is no `[noise]`).
+    pub seed: u64,
+    /// Force → actuator control mapping (`output`).
+    pub output: OutputMapping,
+    /// Pass criteria (`[[criteria]]`).
+    pub criteria: Vec<Criterion>,
+}
+
+impl Scenario {
+    /// Parses and validates scenario TOML. `origin` names the source in error messages.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
+        validate::parse(text, origin)
+    }
+
+    /// Reads and validates the scenario file at `path`.
+    pub fn load(path: &std::path::Path) -> Result<Scenario, ScenarioError> {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read { origin: origin.clone(), source })?;
+        Self::from_toml_str(&text, &origin)
+    }
+
+    /// The paper scenario (`shared/spec/paper-scenario.md`), from the embedded
+    /// `scenarios/paper.toml`.
+    pub fn paper() -> Scenario {
+        match Self::from_toml_str(PAPER_TOML, EMBEDDED_PAPER_ORIGIN) {
+            Ok(s) => s,
+            // Tested: `paper_scenario` loads this text; it cannot fail at run time.
+            Err(e) => panic!("embedded scenarios/paper.toml is invalid: {e}"),
+        }
+    }
+
+    /// A fresh plant at the initial state with the scenario's faults: [`PaperPlant`] at ξ(0),
+    /// or [`RigidBody`] at `rigid_state(ξ(0))` (at the NED origin horizontally, at rest
+    /// horizontally).
+    pub fn build_plant(&self) -> Box<dyn Plant + Send> {
+        match self.plant {
+            PlantKind::Paper => Box::new(PaperPlant::new(self.model, self.initial, self.faults.clone())),
+            PlantKind::RigidBody(options) => {
+                let initial = dobc::kinematics::rigid_state(&self.initial, [0.0, 0.0], [0.0, 0.0]);
+                // The vehicle, options and state were validated on load, so `new` cannot panic.
+                Box::new(RigidBody::new(self.vehicle, initial, self.faults.clone(), options))
+            }
+        }
+    }
+
+    /// The first fault onset [s]: the end of the `pre_fault` window of a report. `None`
+    /// without faults.
+    pub fn fault_onset_s(&self) -> Option<f64> {
+        self.faults.first_onset_s()
+    }
+
+    /// Time of sample `k`, `k dt` [s].
+    pub fn time_of_step(&self, k: u64) -> f64 {
+        k as f64 * self.dt_s
+    }
+}

@@ -1,0 +1,634 @@
+//! Stage 2: from the raw TOML mirror to a validated [`Scenario`]. Every default of the format
+//! is applied here (and documented in `docs/scenarios.md`); every refusal names its key.
+
+use crate::error::{Location, Problem, ScenarioError, span_of};
+use crate::raw::*;
+use crate::trajectory::{Harmonic, SmoothStep, Term, Trajectory};
+use crate::{
+    Criterion, MAX_GAIN_DT, MAX_TILT_RAD, METRIC_PATHS, OutputMapping, PlantKind, RATE_HZ_RANGE, Scenario,
+};
+use dobc::{Gains, Law, Model, State, Vec4, Vehicle, VehicleError};
+use plant::sensors::SensorNoise;
+use plant::{FaultEvent, FaultKind, FaultSchedule, RigidBodyOptions};
+use toml::de::DeTable;
+
+/// Largest number of steps a scenario may ask for (10⁹: about 11.6 days at 1 kHz).
+const MAX_STEPS: f64 = 1e9;
+
+/// Relative tolerance on `duration_s · rate_hz` being a whole number.
+const STEP_COUNT_REL_TOL: f64 = 1e-9;
+
+/// Slowest motor lag accepted [s].
+const MAX_MOTOR_TIME_CONSTANT_S: f64 = 1.0;
+
+type Result<T> = std::result::Result<T, ScenarioError>;
+
+struct Ctx<'a> {
+    origin: &'a str,
+    text: &'a str,
+    root: &'a DeTable<'a>,
+}
+
+impl Ctx<'_> {
+    fn err(&self, key: &str, problem: Problem, reason: impl Into<String>) -> ScenarioError {
+        let location = span_of(self.root, key).map(|s| Location::of_offset(self.text, s.start));
+        ScenarioError::Key {
+            origin: self.origin.to_owned(),
+            key: key.to_owned(),
+            problem,
+            reason: reason.into(),
+            location,
+        }
+    }
+
+    fn finite(&self, key: &str, v: f64) -> Result<f64> {
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.err(key, Problem::NonFinite, format!("expected a finite number, got {v}")))
+        }
+    }
+
+    fn positive(&self, key: &str, v: f64) -> Result<f64> {
+        self.finite(key, v)?;
+        if v > 0.0 { Ok(v) } else { Err(self.err(key, Problem::OutOfRange, format!("must be > 0, got {v}"))) }
+    }
+
+    fn nonneg(&self, key: &str, v: f64) -> Result<f64> {
+        self.finite(key, v)?;
+        if v >= 0.0 { Ok(v) } else { Err(self.err(key, Problem::OutOfRange, format!("must be ≥ 0, got {v}"))) }
+    }
+
+    fn missing(&self, key: &str, reason: impl Into<String>) -> ScenarioError {
+        self.err(key, Problem::Missing, reason)
+    }
+}
+
+/// Parses `text` (named `origin` in errors) into a validated scenario.
+pub(crate) fn parse(text: &str, origin: &str) -> Result<Scenario> {
+    let syntax = |e: toml::de::Error| ScenarioError::Syntax {
+        origin: origin.to_owned(),
+        reason: e.message().to_owned(),
+        location: e.span().map(|s| Location::of_offset(text, s.start)),
+    };
+    let root = DeTable::parse(text).map_err(syntax)?;
+    let de = toml::de::Deserializer::parse(text).map_err(syntax)?;
+    let ctx = Ctx { origin, text, root: root.get_ref() };
+    let raw: RawScenario = serde_path_to_error::deserialize(de).map_err(|e| serde_error(&ctx, e))?;
+    validate(&ctx, raw)
+}
+
+/// Turns a serde error into a key error: the path comes from `serde_path_to_error`, the
+/// position from toml's span, the reason is reworded from serde's message.
+fn serde_error(ctx: &Ctx<'_>, e: serde_path_to_error::Error<toml::de::Error>) -> ScenarioError {
+    let path = e.path().to_string();
+    let path = if path == "." { String::new() } else { path };
+    let inner = e.into_inner();
+    let msg = inner.message().trim().to_owned();
+    let location = inner.span().map(|s| Location::of_offset(ctx.text, s.start));
+    let join = |field: &str| if path.is_empty() { field.to_owned() } else { format!("{path}.{field}") };
+    let (key, problem, reason) = if let Some(field) = between(&msg, "missing field `", "`") {
+        (join(field), Problem::Missing, "this key is required".to_owned())
+    } else if let Some(rest) = msg.strip_prefix("unknown field `") {
+        let expected = rest.split_once(", ").map_or(String::new(), |(_, e)| format!("; {e}"));
+        (path.clone(), Problem::UnknownKey, format!("not a key of this table{expected}"))
+    } else if let Some(rest) = msg.strip_prefix("unknown variant ") {
+        (path.clone(), Problem::UnknownValue, format!("got {rest}"))
+    } else if let Some(rest) = msg.strip_prefix("invalid type: ") {
+        (path.clone(), Problem::WrongType, format!("got {rest}"))
+    } else if let Some(rest) = msg.strip_prefix("invalid length ") {
+        (path.clone(), Problem::WrongType, format!("got {rest}"))
+    } else if let Some(rest) = msg.strip_prefix("invalid value: ") {
+        (path.clone(), Problem::OutOfRange, format!("got {rest}"))
+    } else {
+        (path.clone(), Problem::Invalid, msg.clone())
+    };
+    let key = if key.is_empty() { "(document)".to_owned() } else { key };
+    ScenarioError::Key { origin: ctx.origin.to_owned(), key, problem, reason, location }
+}
+
+fn between<'a>(s: &'a str, prefix: &str, suffix: &str) -> Option<&'a str> {
+    let rest = s.strip_prefix(prefix)?;
+    rest.find(suffix).map(|i| &rest[..i])
+}
+
+fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
+    let name = raw.name.trim().to_owned();
+    if name.is_empty() {
+        return Err(ctx.err("name", Problem::Invalid, "must not be empty"));
+    }
+    let description = raw.description.unwrap_or_default();
+    let output = match raw.output {
+        None | Some(RawOutput::NormalizedForce) => OutputMapping::NormalizedForce,
+        Some(RawOutput::NormalizedRotorSpeed) => OutputMapping::NormalizedRotorSpeed,
+    };
+
+    let vehicle = vehicle(ctx, raw.vehicle)?;
+    let model = model(ctx, vehicle)?;
+    let plant = plant(ctx, raw.plant)?;
+    let (gains, rate_hz, dt_s) = controller(ctx, raw.controller)?;
+    let (duration_s, steps) = sim(ctx, raw.sim, rate_hz)?;
+    let initial = initial(ctx, raw.initial, &plant)?;
+    let reference = reference(ctx, raw.reference)?;
+    let faults = faults(ctx, raw.fault.unwrap_or_default(), duration_s)?;
+    let (noise, seed) = noise(ctx, raw.noise)?;
+    let criteria = criteria(ctx, raw.criteria.unwrap_or_default())?;
+
+    Ok(Scenario {
+        name,
+        description,
+        origin: ctx.origin.to_owned(),
+        vehicle,
+        model,
+        plant,
+        gains,
+        rate_hz,
+        dt_s,
+        duration_s,
+        steps,
+        initial,
+        reference,
+        faults,
+        noise,
+        seed,
+        output,
+        criteria,
+    })
+}
+
+fn vehicle(ctx: &Ctx<'_>, raw: Option<RawVehicle>) -> Result<Vehicle> {
+    let v = raw.ok_or_else(|| ctx.missing("vehicle", "the [vehicle] table is required (e.g. `preset = \"paper\"`)"))?;
+    let base = v.preset.map(|RawPreset::Paper| Vehicle::paper());
+    let scalar = |name: &str, given: Option<f64>, preset: Option<f64>| -> Result<f64> {
+        let key = format!("vehicle.{name}");
+        match given.or(preset) {
+            Some(x) => ctx.positive(&key, x),
+            None => Err(ctx.missing(&key, "required when the vehicle has no `preset`")),
+        }
+    };
+    let mass_kg = scalar("mass_kg", v.mass_kg, base.map(|b| b.mass_kg))?;
+    let arm_m = scalar("arm_m", v.arm_m, base.map(|b| b.arm_m))?;
+    let drag_coeff_n_m_s2 = scalar("drag_coeff_n_m_s2", v.drag_coeff_n_m_s2, base.map(|b| b.drag_coeff_n_m_s2))?;
+    let thrust_coeff_n_s2 = scalar("thrust_coeff_n_s2", v.thrust_coeff_n_s2, base.map(|b| b.thrust_coeff_n_s2))?;
+    let gravity_m_s2 = scalar("gravity_m_s2", v.gravity_m_s2, base.map(|b| b.gravity_m_s2))?;
+    let force_max_n = scalar("force_max_n", v.force_max_n, base.map(|b| b.force_max_n))?;
+    let inertia_kg_m2 = match v.inertia_kg_m2.or(base.map(|b| b.inertia_kg_m2)) {
+        Some(i) => {
+            for (k, x) in i.iter().enumerate() {
+                ctx.positive(&format!("vehicle.inertia_kg_m2[{k}]"), *x)?;
+            }
+            i
+        }
+        None => return Err(ctx.missing("vehicle.inertia_kg_m2", "required when the vehicle has no `preset`")),
+    };
+    let rotors = match (v.frame, v.rotor) {
+        (Some(_), Some(_)) => {
+            return Err(ctx.err(
+                "vehicle.rotor",
+                Problem::Invalid,
+                "give either `frame` or four [[vehicle.rotor]] tables, not both",
+            ));
+        }
+        (Some(RawFrame::Plus), None) => Vehicle::plus_rotors(arm_m),
+        (Some(RawFrame::X), None) => Vehicle::x_rotors(arm_m),
+        (None, Some(list)) => {
+            if list.len() != 4 {
+                return Err(ctx.err(
+                    "vehicle.rotor",
+                    Problem::WrongType,
+                    format!("expected 4 [[vehicle.rotor]] tables (motors 1..4), got {}", list.len()),
+                ));
+            }
+            let mut rotors = Vehicle::plus_rotors(arm_m);
+            for (i, r) in list.iter().enumerate() {
+                rotors[i] = dobc::Rotor {
+                    x_m: ctx.finite(&format!("vehicle.rotor[{i}].x_m"), r.x_m)?,
+                    y_m: ctx.finite(&format!("vehicle.rotor[{i}].y_m"), r.y_m)?,
+                    spin: match r.spin {
+                        RawSpin::Cw => dobc::Spin::Cw,
+                        RawSpin::Ccw => dobc::Spin::Ccw,
+                    },
+                };
+            }
+            rotors
+        }
+        (None, None) if base.is_some() => Vehicle::plus_rotors(arm_m),
+        (None, None) => {
+            return Err(ctx.missing(
+                "vehicle.frame",
+                "required when the vehicle has no `preset`: `frame = \"plus\"` or `\"x\"`, or four [[vehicle.rotor]] tables",
+            ));
+        }
+    };
+    Ok(Vehicle {
+        mass_kg,
+        arm_m,
+        inertia_kg_m2,
+        drag_coeff_n_m_s2,
+        thrust_coeff_n_s2,
+        gravity_m_s2,
+        force_max_n,
+        rotors,
+    })
+}
+
+fn model(ctx: &Ctx<'_>, vehicle: Vehicle) -> Result<Model> {
+    Model::new(vehicle).map_err(|e| {
+        let (key, problem) = match &e {
+            VehicleError::NotPositive { name, .. } => (format!("vehicle.{name}"), Problem::OutOfRange),
+            VehicleError::RotorPosition { motor } => (format!("vehicle.rotor[{}]", motor - 1), Problem::NonFinite),
+            VehicleError::SingularAllocation => ("vehicle.rotor".to_owned(), Problem::Invalid),
+            VehicleError::CannotHover { .. } => ("vehicle.force_max_n".to_owned(), Problem::OutOfRange),
+        };
+        ctx.err(&key, problem, e.to_string())
+    })
+}
+
+fn plant(ctx: &Ctx<'_>, raw: Option<RawPlant>) -> Result<PlantKind> {
+    let p = raw.ok_or_else(|| {
+        ctx.missing("plant", "the [plant] table is required (`model = \"paper\"` or `\"rigid_body\"`)")
+    })?;
+    match p.model {
+        RawPlantModel::Paper => {
+            let rigid_only = [
+                ("motor_time_constant_s", p.motor_time_constant_s.is_some()),
+                ("ground_contact", p.ground_contact.is_some()),
+                ("wind_ned_m_s", p.wind_ned_m_s.is_some()),
+                ("linear_drag_n_s_m", p.linear_drag_n_s_m.is_some()),
+            ];
+            if let Some((name, _)) = rigid_only.iter().find(|(_, given)| *given) {
+                return Err(ctx.err(
+                    &format!("plant.{name}"),
+                    Problem::UnknownKey,
+                    "only a key of `model = \"rigid_body\"`; the paper's model has no motors, ground or air",
+                ));
+            }
+            Ok(PlantKind::Paper)
+        }
+        RawPlantModel::RigidBody => {
+            let d = RigidBodyOptions::default();
+            let motor_time_constant_s = match p.motor_time_constant_s {
+                Some(x) => {
+                    let key = "plant.motor_time_constant_s";
+                    ctx.nonneg(key, x)?;
+                    if x > MAX_MOTOR_TIME_CONSTANT_S {
+                        return Err(ctx.err(
+                            key,
+                            Problem::OutOfRange,
+                            format!("must be ≤ {MAX_MOTOR_TIME_CONSTANT_S} s, got {x}"),
+                        ));
+                    }
+                    x
+                }
+                None => d.motor_time_constant_s,
+            };
+            let mut wind = d.wind_ned_m_s;
+            if let Some(w) = p.wind_ned_m_s {
+                for (k, x) in w.iter().enumerate() {
+                    wind[k] = ctx.finite(&format!("plant.wind_ned_m_s[{k}]"), *x)?;
+                }
+            }
+            let linear_drag_n_s_m = match p.linear_drag_n_s_m {
+                Some(x) => ctx.nonneg("plant.linear_drag_n_s_m", x)?,
+                None => d.linear_drag_n_s_m,
+            };
+            Ok(PlantKind::RigidBody(RigidBodyOptions {
+                motor_time_constant_s,
+                ground_contact: p.ground_contact.unwrap_or(d.ground_contact),
+                wind_ned_m_s: wind,
+                linear_drag_n_s_m,
+            }))
+        }
+    }
+}
+
+fn gain_vector(ctx: &Ctx<'_>, name: &str, values: &[f64]) -> Result<Vec4> {
+    let key = format!("controller.{name}");
+    if values.len() != 4 {
+        return Err(ctx.err(
+            &key,
+            Problem::WrongType,
+            format!("expected 4 positive numbers (φ, θ, ψ, h or motors 1..4), got {}", values.len()),
+        ));
+    }
+    let mut v = Vec4::zeros();
+    for (i, x) in values.iter().enumerate() {
+        v[i] = ctx.positive(&format!("{key}[{i}]"), *x)?;
+    }
+    Ok(v)
+}
+
+fn controller(ctx: &Ctx<'_>, raw: Option<RawController>) -> Result<(Gains, f64, f64)> {
+    let c = raw.ok_or_else(|| ctx.missing("controller", "the [controller] table is required (k1, k2, a, rate_hz)"))?;
+    let gains = Gains {
+        k1: gain_vector(ctx, "k1", &c.k1)?,
+        k2: gain_vector(ctx, "k2", &c.k2)?,
+        a: gain_vector(ctx, "a", &c.a)?,
+    };
+    let rate_hz = ctx.finite("controller.rate_hz", c.rate_hz)?;
+    let (lo, hi) = RATE_HZ_RANGE;
+    if !(lo..=hi).contains(&rate_hz) {
+        return Err(ctx.err(
+            "controller.rate_hz",
+            Problem::OutOfRange,
+            format!("must be in {lo} ..= {hi} Hz, got {rate_hz}"),
+        ));
+    }
+    let dt_s = 1.0 / rate_hz;
+    for (name, v) in [("k1", &gains.k1), ("k2", &gains.k2), ("a", &gains.a)] {
+        for i in 0..4 {
+            if v[i] * dt_s > MAX_GAIN_DT {
+                return Err(ctx.err(
+                    &format!("controller.{name}[{i}]"),
+                    Problem::OutOfRange,
+                    format!(
+                        "gain × dt = {} × {dt_s} s = {} exceeds {MAX_GAIN_DT}: the loop at {rate_hz} Hz is too slow for \
+                         this gain; lower the gain or raise rate_hz",
+                        v[i],
+                        v[i] * dt_s
+                    ),
+                ));
+            }
+        }
+    }
+    Ok((gains, rate_hz, dt_s))
+}
+
+fn sim(ctx: &Ctx<'_>, raw: Option<RawSim>, rate_hz: f64) -> Result<(f64, u64)> {
+    let s = raw.ok_or_else(|| ctx.missing("sim", "the [sim] table is required (duration_s)"))?;
+    let key = "sim.duration_s";
+    let duration_s = ctx.positive(key, s.duration_s)?;
+    let n = duration_s * rate_hz;
+    let steps = n.round();
+    if (n - steps).abs() > STEP_COUNT_REL_TOL * n {
+        return Err(ctx.err(
+            key,
+            Problem::Invalid,
+            format!("duration_s × rate_hz = {n} is not a whole number of control steps"),
+        ));
+    }
+    if !(1.0..=MAX_STEPS).contains(&steps) {
+        return Err(ctx.err(
+            key,
+            Problem::OutOfRange,
+            format!("gives {steps} control steps at {rate_hz} Hz; must be 1 ..= {MAX_STEPS}"),
+        ));
+    }
+    Ok((duration_s, steps as u64))
+}
+
+fn initial(ctx: &Ctx<'_>, raw: Option<RawInitial>, plant: &PlantKind) -> Result<State> {
+    let i = raw.ok_or_else(|| {
+        ctx.missing("initial", "the [initial] table is required (it may be empty: every key defaults to 0)")
+    })?;
+    let fields = [
+        ("phi_rad", i.phi_rad),
+        ("theta_rad", i.theta_rad),
+        ("psi_rad", i.psi_rad),
+        ("h_m", i.h_m),
+        ("phi_rate_rad_s", i.phi_rate_rad_s),
+        ("theta_rate_rad_s", i.theta_rate_rad_s),
+        ("psi_rate_rad_s", i.psi_rate_rad_s),
+        ("h_rate_m_s", i.h_rate_m_s),
+    ];
+    let mut x = [0.0; 8];
+    for (k, (name, v)) in fields.iter().enumerate() {
+        x[k] = ctx.finite(&format!("initial.{name}"), v.unwrap_or(0.0))?;
+    }
+    for (k, name) in [(0, "phi_rad"), (1, "theta_rad")] {
+        if x[k].abs() >= MAX_TILT_RAD {
+            return Err(ctx.err(
+                &format!("initial.{name}"),
+                Problem::OutOfRange,
+                format!("|{}| must be below {MAX_TILT_RAD:.6} rad (60°), got {}", name, x[k]),
+            ));
+        }
+    }
+    let on_ground_plane = matches!(plant, PlantKind::RigidBody(o) if o.ground_contact);
+    if on_ground_plane && x[3] < 0.0 {
+        return Err(ctx.err(
+            "initial.h_m",
+            Problem::OutOfRange,
+            format!("must be ≥ 0 with plant.ground_contact (the ground is h = 0), got {}", x[3]),
+        ));
+    }
+    Ok(State::new(Vec4::new(x[0], x[1], x[2], x[3]), Vec4::new(x[4], x[5], x[6], x[7])))
+}
+
+fn harmonic(ctx: &Ctx<'_>, key: &str, h: &RawHarmonic) -> Result<Harmonic> {
+    Ok(Harmonic {
+        omega_rad_s: ctx.finite(&format!("{key}.omega_rad_s"), h.omega_rad_s)?,
+        start_s: ctx.finite(&format!("{key}.start_s"), h.start_s.unwrap_or(0.0))?,
+        phase_rad: ctx.finite(&format!("{key}.phase_rad"), h.phase_rad.unwrap_or(0.0))?,
+    })
+}
+
+fn axis(ctx: &Ctx<'_>, name: &str, raw: &RawAxis) -> Result<Vec<Term>> {
+    let mut terms = Vec::with_capacity(raw.terms.len());
+    for (j, t) in raw.terms.iter().enumerate() {
+        let key = format!("reference.{name}.terms[{j}]");
+        let amp = ctx.finite(&format!("{key}.amp"), t.amp)?;
+        let sin = t.sin.as_ref().map(|h| harmonic(ctx, &format!("{key}.sin"), h)).transpose()?;
+        let cos = t.cos.as_ref().map(|h| harmonic(ctx, &format!("{key}.cos"), h)).transpose()?;
+        let smoothstep = match &t.smoothstep {
+            Some(s) => Some(SmoothStep {
+                start_s: ctx.finite(&format!("{key}.smoothstep.start_s"), s.start_s)?,
+                duration_s: ctx.positive(&format!("{key}.smoothstep.duration_s"), s.duration_s)?,
+            }),
+            None => None,
+        };
+        terms.push(Term { amp, sin, cos, smoothstep });
+    }
+    Ok(terms)
+}
+
+fn reference(ctx: &Ctx<'_>, raw: Option<RawReference>) -> Result<Trajectory> {
+    let r = raw.ok_or_else(|| {
+        ctx.missing("reference", "the [reference.phi_rad], .theta_rad, .psi_rad and .h_m tables are required")
+    })?;
+    let traj = Trajectory::new([
+        axis(ctx, "phi_rad", &r.phi_rad)?,
+        axis(ctx, "theta_rad", &r.theta_rad)?,
+        axis(ctx, "psi_rad", &r.psi_rad)?,
+        axis(ctx, "h_m", &r.h_m)?,
+    ]);
+    for (i, name) in [(0, "phi_rad"), (1, "theta_rad")] {
+        let bound = traj.abs_bound(i);
+        if bound >= MAX_TILT_RAD {
+            return Err(ctx.err(
+                &format!("reference.{name}"),
+                Problem::OutOfRange,
+                format!(
+                    "the terms can reach |{name}| = {bound:.6} rad ({:.2}°), at or beyond the {:.0}° tilt envelope \
+                     (Assumption 2 needs |φ|, |θ| < π/2; bound = |sum of constants| + sum of |amp| of the others)",
+                    bound.to_degrees(),
+                    MAX_TILT_RAD.to_degrees()
+                ),
+            ));
+        }
+    }
+    Ok(traj)
+}
+
+fn faults(ctx: &Ctx<'_>, raw: Vec<RawFault>, duration_s: f64) -> Result<FaultSchedule> {
+    let mut events = Vec::with_capacity(raw.len());
+    let mut previous_start: Option<f64> = None;
+    for (i, f) in raw.iter().enumerate() {
+        let key = |name: &str| format!("fault[{i}].{name}");
+        if !(1..=4).contains(&f.motor) {
+            return Err(ctx.err(&key("motor"), Problem::OutOfRange, format!("must be 1 ..= 4, got {}", f.motor)));
+        }
+        let start_s = ctx.nonneg(&key("start_s"), f.start_s)?;
+        if start_s >= duration_s {
+            return Err(ctx.err(
+                &key("start_s"),
+                Problem::OutOfRange,
+                format!("starts at {start_s} s, at or after the end of the run (sim.duration_s = {duration_s})"),
+            ));
+        }
+        if let Some(p) = previous_start.filter(|&p| start_s < p) {
+            return Err(ctx.err(
+                &key("start_s"),
+                Problem::Invalid,
+                format!("faults must be listed in order of start_s: {start_s} s comes after a fault at {p} s"),
+            ));
+        }
+        previous_start = Some(start_s);
+        let ramp_s = ctx.nonneg(&key("ramp_s"), f.ramp_s)?;
+        let end_s = match f.end_s {
+            Some(e) => {
+                ctx.finite(&key("end_s"), e)?;
+                if e <= start_s {
+                    return Err(ctx.err(
+                        &key("end_s"),
+                        Problem::OutOfRange,
+                        format!("must be after start_s = {start_s}, got {e}"),
+                    ));
+                }
+                Some(e)
+            }
+            None => None,
+        };
+        let offset_keys = [
+            ("bias_n", f.bias_n.is_some()),
+            ("amp_n", f.amp_n.is_some()),
+            ("omega_rad_s", f.omega_rad_s.is_some()),
+            ("phase_rad", f.phase_rad.is_some()),
+        ];
+        let not_for = |name: &str, kind: &str| {
+            ctx.err(&key(name), Problem::UnknownKey, format!("not a key of `kind = \"{kind}\"` faults"))
+        };
+        let kind = match f.kind {
+            RawFaultKind::Offset => {
+                if f.fraction.is_some() {
+                    return Err(not_for("fraction", "offset"));
+                }
+                let bias_n = match f.bias_n {
+                    Some(b) => ctx.nonneg(&key("bias_n"), b)?,
+                    None => return Err(ctx.missing(&key("bias_n"), "required for `kind = \"offset\"`")),
+                };
+                let amp_n = ctx.nonneg(&key("amp_n"), f.amp_n.unwrap_or(0.0))?;
+                if amp_n > bias_n {
+                    return Err(ctx.err(
+                        &key("amp_n"),
+                        Problem::OutOfRange,
+                        format!(
+                            "must be ≤ bias_n = {bias_n} so that the loss bias_n + amp_n sin(·) never turns into a gain, \
+                             got {amp_n}"
+                        ),
+                    ));
+                }
+                let omega_rad_s = match f.omega_rad_s {
+                    Some(w) => ctx.finite(&key("omega_rad_s"), w)?,
+                    None if amp_n != 0.0 => {
+                        return Err(ctx.missing(&key("omega_rad_s"), "required when amp_n ≠ 0"));
+                    }
+                    None => 0.0,
+                };
+                let phase_rad = ctx.finite(&key("phase_rad"), f.phase_rad.unwrap_or(0.0))?;
+                FaultKind::Offset { bias_n, amp_n, omega_rad_s, phase_rad }
+            }
+            RawFaultKind::Partial => {
+                if let Some((name, _)) = offset_keys.iter().find(|(_, g)| *g) {
+                    return Err(not_for(name, "partial"));
+                }
+                let fraction = match f.fraction {
+                    Some(x) => ctx.finite(&key("fraction"), x)?,
+                    None => return Err(ctx.missing(&key("fraction"), "required for `kind = \"partial\"`")),
+                };
+                if !(fraction > 0.0 && fraction <= 1.0) {
+                    return Err(ctx.err(
+                        &key("fraction"),
+                        Problem::OutOfRange,
+                        format!("must be in (0, 1] (the share of the commanded force lost), got {fraction}"),
+                    ));
+                }
+                FaultKind::Partial { fraction }
+            }
+            RawFaultKind::Total => {
+                if let Some((name, _)) = offset_keys.iter().find(|(_, g)| *g) {
+                    return Err(not_for(name, "total"));
+                }
+                if f.fraction.is_some() {
+                    return Err(not_for("fraction", "total"));
+                }
+                FaultKind::Total
+            }
+        };
+        events.push(FaultEvent { motor: (f.motor - 1) as usize, start_s, ramp_s, end_s, kind });
+    }
+    Ok(FaultSchedule::new(events))
+}
+
+fn noise(ctx: &Ctx<'_>, raw: Option<RawNoise>) -> Result<(SensorNoise, u64)> {
+    let Some(n) = raw else {
+        return Ok((SensorNoise::default(), 0));
+    };
+    let std = |name: &str, v: Option<f64>| ctx.nonneg(&format!("noise.{name}"), v.unwrap_or(0.0));
+    let noise = SensorNoise {
+        gyro_std_rad_s: std("gyro_std_rad_s", n.gyro_std_rad_s)?,
+        accel_std_m_s2: std("accel_std_m_s2", n.accel_std_m_s2)?,
+        baro_std_m: std("baro_std_m", n.baro_std_m)?,
+        mag_std_gauss: std("mag_std_gauss", n.mag_std_gauss)?,
+        attitude_std_rad: std("attitude_std_rad", n.attitude_std_rad)?,
+        rate_std_rad_s: std("rate_std_rad_s", n.rate_std_rad_s)?,
+        altitude_std_m: std("altitude_std_m", n.altitude_std_m)?,
+        climb_rate_std_m_s: std("climb_rate_std_m_s", n.climb_rate_std_m_s)?,
+    };
+    Ok((noise, n.seed))
+}
+
+fn criteria(ctx: &Ctx<'_>, raw: Vec<RawCriterion>) -> Result<Vec<Criterion>> {
+    let mut out = Vec::with_capacity(raw.len());
+    for (i, c) in raw.into_iter().enumerate() {
+        let key = |name: &str| format!("criteria[{i}].{name}");
+        if !METRIC_PATHS.contains(&c.metric.as_str()) {
+            return Err(ctx.err(
+                &key("metric"),
+                Problem::UnknownValue,
+                format!(
+                    "\"{}\" is not a metric path; valid paths are listed in docs/scenarios.md and scenario::METRIC_PATHS, \
+                     e.g. \"tracking.post_fault.h_m.rms\" or \"fault_estimate.post_fault.rms_n.1\" (motor 2)",
+                    c.metric
+                ),
+            ));
+        }
+        let min = c.min.map(|m| ctx.finite(&key("min"), m)).transpose()?;
+        let max = c.max.map(|m| ctx.finite(&key("max"), m)).transpose()?;
+        match (min, max) {
+            (None, None) => {
+                return Err(ctx.missing(&key("max"), "a criterion needs `min`, `max` or both"));
+            }
+            (Some(lo), Some(hi)) if lo > hi => {
+                return Err(ctx.err(&key("min"), Problem::OutOfRange, format!("min = {lo} is above max = {hi}")));
+            }
+            _ => {}
+        }
+        let controller = match c.controller {
+            RawLaw::Dobc => Law::Dobc,
+            RawLaw::Backstepping => Law::Backstepping,
+        };
+        out.push(Criterion { controller, metric: c.metric, min, max });
+    }
+    Ok(out)
+}
