@@ -95,9 +95,10 @@ fn serde_error(ctx: &Ctx<'_>, e: serde_path_to_error::Error<toml::de::Error>) ->
     } else if let Some(rest) = msg.strip_prefix("unknown variant ") {
         (path.clone(), Problem::UnknownValue, format!("got {rest}"))
     } else if let Some(rest) = msg.strip_prefix("invalid type: ") {
-        (path.clone(), Problem::WrongType, format!("got {rest}"))
+        (path.clone(), Problem::WrongType, format!("got {}", plain_types(rest)))
     } else if let Some(rest) = msg.strip_prefix("invalid length ") {
-        (path.clone(), Problem::WrongType, format!("got {rest}"))
+        let (n, expected) = rest.split_once(", ").unwrap_or((rest, ""));
+        (path.clone(), Problem::WrongType, format!("got {n} elements, {expected}"))
     } else if let Some(rest) = msg.strip_prefix("invalid value: ") {
         (path.clone(), Problem::OutOfRange, format!("got {rest}"))
     } else {
@@ -105,6 +106,14 @@ fn serde_error(ctx: &Ctx<'_>, e: serde_path_to_error::Error<toml::de::Error>) ->
     };
     let key = if key.is_empty() { "(document)".to_owned() } else { key };
     ScenarioError::Key { origin: ctx.origin.to_owned(), key, problem, reason, location }
+}
+
+/// serde's Rust type names in plain words.
+fn plain_types(s: &str) -> String {
+    s.replace("expected f64", "expected a number")
+        .replace("expected u64", "expected a non-negative integer")
+        .replace("expected i64", "expected an integer")
+        .replace("expected a boolean", "expected true or false")
 }
 
 fn between<'a>(s: &'a str, prefix: &str, suffix: &str) -> Option<&'a str> {
