@@ -19,8 +19,14 @@ impl Location {
         let offset = offset.min(text.len());
         let before = &text.as_bytes()[..offset];
         let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
-        let line_start = before.iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
-        let column = text.get(line_start..offset).map_or(offset - line_start, |s| s.chars().count()) + 1;
+        let line_start = before
+            .iter()
+            .rposition(|&b| b == b'\n')
+            .map_or(0, |p| p + 1);
+        let column = text
+            .get(line_start..offset)
+            .map_or(offset - line_start, |s| s.chars().count())
+            + 1;
         Self { line, column }
     }
 }
@@ -137,7 +143,9 @@ impl ScenarioError {
     /// Line and column, when known.
     pub fn location(&self) -> Option<Location> {
         match self {
-            ScenarioError::Key { location, .. } | ScenarioError::Syntax { location, .. } => *location,
+            ScenarioError::Key { location, .. } | ScenarioError::Syntax { location, .. } => {
+                *location
+            }
             ScenarioError::Read { .. } => None,
         }
     }

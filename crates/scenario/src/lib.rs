@@ -162,7 +162,9 @@ pub struct Criterion {
 impl Criterion {
     /// True when `value` satisfies both bounds (a NaN value never passes).
     pub fn passes(&self, value: f64) -> bool {
-        !value.is_nan() && self.min.is_none_or(|m| value >= m) && self.max.is_none_or(|m| value <= m)
+        !value.is_nan()
+            && self.min.is_none_or(|m| value >= m)
+            && self.max.is_none_or(|m| value <= m)
     }
 }
 
@@ -218,7 +220,10 @@ impl Scenario {
     /// Reads and validates the scenario file at `path`.
     pub fn load(path: &std::path::Path) -> Result<Scenario, ScenarioError> {
         let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read { origin: origin.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            origin: origin.clone(),
+            source,
+        })?;
         Self::from_toml_str(&text, &origin)
     }
 
@@ -237,11 +242,20 @@ impl Scenario {
     /// horizontally).
     pub fn build_plant(&self) -> Box<dyn Plant + Send> {
         match self.plant {
-            PlantKind::Paper => Box::new(PaperPlant::new(self.model, self.initial, self.faults.clone())),
+            PlantKind::Paper => Box::new(PaperPlant::new(
+                self.model,
+                self.initial,
+                self.faults.clone(),
+            )),
             PlantKind::RigidBody(options) => {
                 let initial = dobc::kinematics::rigid_state(&self.initial, [0.0, 0.0], [0.0, 0.0]);
                 // The vehicle, options and state were validated on load, so `new` cannot panic.
-                Box::new(RigidBody::new(self.vehicle, initial, self.faults.clone(), options))
+                Box::new(RigidBody::new(
+                    self.vehicle,
+                    initial,
+                    self.faults.clone(),
+                    options,
+                ))
             }
         }
     }

@@ -15,7 +15,11 @@ type Jet = (f64, f64, f64);
 
 /// Product rule for second-order jets: (ab)' = a'b + ab', (ab)'' = a''b + 2a'b' + ab''.
 fn mul(a: Jet, b: Jet) -> Jet {
-    (a.0 * b.0, a.1 * b.0 + a.0 * b.1, a.2 * b.0 + 2.0 * a.1 * b.1 + a.0 * b.2)
+    (
+        a.0 * b.0,
+        a.1 * b.0 + a.0 * b.1,
+        a.2 * b.0 + 2.0 * a.1 * b.1 + a.0 * b.2,
+    )
 }
 
 /// A sinusoidal factor, `sin(ω (t − start) + phase)` or `cos(ω (t − start) + phase)`.
@@ -35,7 +39,11 @@ pub struct Harmonic {
 impl Harmonic {
     /// `sin(ω t)`-type factor with start 0 and phase 0.
     pub fn new(omega_rad_s: f64) -> Self {
-        Self { omega_rad_s, start_s: 0.0, phase_rad: 0.0 }
+        Self {
+            omega_rad_s,
+            start_s: 0.0,
+            phase_rad: 0.0,
+        }
     }
 
     fn argument(&self, t_s: f64) -> f64 {
@@ -92,7 +100,12 @@ pub struct Term {
 impl Term {
     /// A constant term.
     pub fn constant(amp: f64) -> Self {
-        Self { amp, sin: None, cos: None, smoothstep: None }
+        Self {
+            amp,
+            sin: None,
+            cos: None,
+            smoothstep: None,
+        }
     }
 
     /// True when the term has no factor (a constant).
@@ -161,8 +174,16 @@ impl Trajectory {
     /// exactly, every other term is bounded by |amp| (|sin|, |cos|, s5 ≤ 1).
     pub fn abs_bound(&self, axis: usize) -> f64 {
         let terms = &self.axes[axis];
-        let constant: f64 = terms.iter().filter(|t| t.is_constant()).map(|t| t.amp).sum();
-        let varying: f64 = terms.iter().filter(|t| !t.is_constant()).map(|t| t.amp.abs()).sum();
+        let constant: f64 = terms
+            .iter()
+            .filter(|t| t.is_constant())
+            .map(|t| t.amp)
+            .sum();
+        let varying: f64 = terms
+            .iter()
+            .filter(|t| !t.is_constant())
+            .map(|t| t.amp.abs())
+            .sum();
         constant.abs() + varying
     }
 }
@@ -175,9 +196,20 @@ mod tests {
     fn product_rule_matches_finite_differences_on_a_three_factor_term() {
         let term = Term {
             amp: 0.7,
-            sin: Some(Harmonic { omega_rad_s: 1.3, start_s: 0.4, phase_rad: 0.2 }),
-            cos: Some(Harmonic { omega_rad_s: 0.6, start_s: -1.0, phase_rad: 1.1 }),
-            smoothstep: Some(SmoothStep { start_s: 0.5, duration_s: 2.0 }),
+            sin: Some(Harmonic {
+                omega_rad_s: 1.3,
+                start_s: 0.4,
+                phase_rad: 0.2,
+            }),
+            cos: Some(Harmonic {
+                omega_rad_s: 0.6,
+                start_s: -1.0,
+                phase_rad: 1.1,
+            }),
+            smoothstep: Some(SmoothStep {
+                start_s: 0.5,
+                duration_s: 2.0,
+            }),
         };
         let h = 1e-5;
         for &t in &[0.7, 1.2, 1.9, 2.4] {
@@ -202,7 +234,10 @@ mod tests {
     #[test]
     fn abs_bound_adds_constants_exactly_and_varying_terms_by_magnitude() {
         let mut theta = vec![Term::constant(0.05), Term::constant(-0.01)];
-        theta.push(Term { cos: Some(Harmonic::new(0.5)), ..Term::constant(-0.05) });
+        theta.push(Term {
+            cos: Some(Harmonic::new(0.5)),
+            ..Term::constant(-0.05)
+        });
         let traj = Trajectory::new([vec![], theta, vec![], vec![]]);
         assert!((traj.abs_bound(1) - 0.09).abs() < 1e-15);
         assert_eq!(traj.abs_bound(0), 0.0);

@@ -5,7 +5,8 @@ use crate::error::{Location, Problem, ScenarioError, span_of};
 use crate::raw::*;
 use crate::trajectory::{Harmonic, SmoothStep, Term, Trajectory};
 use crate::{
-    Criterion, MAX_GAIN_DT, MAX_TILT_RAD, METRIC_PATHS, OutputMapping, PlantKind, RATE_HZ_RANGE, Scenario,
+    Criterion, MAX_GAIN_DT, MAX_TILT_RAD, METRIC_PATHS, OutputMapping, PlantKind, RATE_HZ_RANGE,
+    Scenario,
 };
 use dobc::{Gains, Law, Model, State, Vec4, Vehicle, VehicleError};
 use plant::sensors::SensorNoise;
@@ -45,18 +46,30 @@ impl Ctx<'_> {
         if v.is_finite() {
             Ok(v)
         } else {
-            Err(self.err(key, Problem::NonFinite, format!("expected a finite number, got {v}")))
+            Err(self.err(
+                key,
+                Problem::NonFinite,
+                format!("expected a finite number, got {v}"),
+            ))
         }
     }
 
     fn positive(&self, key: &str, v: f64) -> Result<f64> {
         self.finite(key, v)?;
-        if v > 0.0 { Ok(v) } else { Err(self.err(key, Problem::OutOfRange, format!("must be > 0, got {v}"))) }
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(key, Problem::OutOfRange, format!("must be > 0, got {v}")))
+        }
     }
 
     fn nonneg(&self, key: &str, v: f64) -> Result<f64> {
         self.finite(key, v)?;
-        if v >= 0.0 { Ok(v) } else { Err(self.err(key, Problem::OutOfRange, format!("must be ≥ 0, got {v}"))) }
+        if v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(key, Problem::OutOfRange, format!("must be ≥ 0, got {v}")))
+        }
     }
 
     fn missing(&self, key: &str, reason: impl Into<String>) -> ScenarioError {
@@ -73,8 +86,13 @@ pub(crate) fn parse(text: &str, origin: &str) -> Result<Scenario> {
     };
     let root = DeTable::parse(text).map_err(syntax)?;
     let de = toml::de::Deserializer::parse(text).map_err(syntax)?;
-    let ctx = Ctx { origin, text, root: root.get_ref() };
-    let raw: RawScenario = serde_path_to_error::deserialize(de).map_err(|e| serde_error(&ctx, e))?;
+    let ctx = Ctx {
+        origin,
+        text,
+        root: root.get_ref(),
+    };
+    let raw: RawScenario =
+        serde_path_to_error::deserialize(de).map_err(|e| serde_error(&ctx, e))?;
     validate(&ctx, raw)
 }
 
@@ -86,26 +104,60 @@ fn serde_error(ctx: &Ctx<'_>, e: serde_path_to_error::Error<toml::de::Error>) ->
     let inner = e.into_inner();
     let msg = inner.message().trim().to_owned();
     let location = inner.span().map(|s| Location::of_offset(ctx.text, s.start));
-    let join = |field: &str| if path.is_empty() { field.to_owned() } else { format!("{path}.{field}") };
+    let join = |field: &str| {
+        if path.is_empty() {
+            field.to_owned()
+        } else {
+            format!("{path}.{field}")
+        }
+    };
     let (key, problem, reason) = if let Some(field) = between(&msg, "missing field `", "`") {
-        (join(field), Problem::Missing, "this key is required".to_owned())
+        (
+            join(field),
+            Problem::Missing,
+            "this key is required".to_owned(),
+        )
     } else if let Some(rest) = msg.strip_prefix("unknown field `") {
-        let expected = rest.split_once(", ").map_or(String::new(), |(_, e)| format!("; {e}"));
-        (path.clone(), Problem::UnknownKey, format!("not a key of this table{expected}"))
+        let expected = rest
+            .split_once(", ")
+            .map_or(String::new(), |(_, e)| format!("; {e}"));
+        (
+            path.clone(),
+            Problem::UnknownKey,
+            format!("not a key of this table{expected}"),
+        )
     } else if let Some(rest) = msg.strip_prefix("unknown variant ") {
         (path.clone(), Problem::UnknownValue, format!("got {rest}"))
     } else if let Some(rest) = msg.strip_prefix("invalid type: ") {
-        (path.clone(), Problem::WrongType, format!("got {}", plain_types(rest)))
+        (
+            path.clone(),
+            Problem::WrongType,
+            format!("got {}", plain_types(rest)),
+        )
     } else if let Some(rest) = msg.strip_prefix("invalid length ") {
         let (n, expected) = rest.split_once(", ").unwrap_or((rest, ""));
-        (path.clone(), Problem::WrongType, format!("got {n} elements, {expected}"))
+        (
+            path.clone(),
+            Problem::WrongType,
+            format!("got {n} elements, {expected}"),
+        )
     } else if let Some(rest) = msg.strip_prefix("invalid value: ") {
         (path.clone(), Problem::OutOfRange, format!("got {rest}"))
     } else {
         (path.clone(), Problem::Invalid, msg.clone())
     };
-    let key = if key.is_empty() { "(document)".to_owned() } else { key };
-    ScenarioError::Key { origin: ctx.origin.to_owned(), key, problem, reason, location }
+    let key = if key.is_empty() {
+        "(document)".to_owned()
+    } else {
+        key
+    };
+    ScenarioError::Key {
+        origin: ctx.origin.to_owned(),
+        key,
+        problem,
+        reason,
+        location,
+    }
 }
 
 /// serde's Rust type names in plain words.
@@ -166,7 +218,12 @@ fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
 }
 
 fn vehicle(ctx: &Ctx<'_>, raw: Option<RawVehicle>) -> Result<Vehicle> {
-    let v = raw.ok_or_else(|| ctx.missing("vehicle", "the [vehicle] table is required (e.g. `preset = \"paper\"`)"))?;
+    let v = raw.ok_or_else(|| {
+        ctx.missing(
+            "vehicle",
+            "the [vehicle] table is required (e.g. `preset = \"paper\"`)",
+        )
+    })?;
     let base = v.preset.map(|RawPreset::Paper| Vehicle::paper());
     let scalar = |name: &str, given: Option<f64>, preset: Option<f64>| -> Result<f64> {
         let key = format!("vehicle.{name}");
@@ -177,8 +234,16 @@ fn vehicle(ctx: &Ctx<'_>, raw: Option<RawVehicle>) -> Result<Vehicle> {
     };
     let mass_kg = scalar("mass_kg", v.mass_kg, base.map(|b| b.mass_kg))?;
     let arm_m = scalar("arm_m", v.arm_m, base.map(|b| b.arm_m))?;
-    let drag_coeff_n_m_s2 = scalar("drag_coeff_n_m_s2", v.drag_coeff_n_m_s2, base.map(|b| b.drag_coeff_n_m_s2))?;
-    let thrust_coeff_n_s2 = scalar("thrust_coeff_n_s2", v.thrust_coeff_n_s2, base.map(|b| b.thrust_coeff_n_s2))?;
+    let drag_coeff_n_m_s2 = scalar(
+        "drag_coeff_n_m_s2",
+        v.drag_coeff_n_m_s2,
+        base.map(|b| b.drag_coeff_n_m_s2),
+    )?;
+    let thrust_coeff_n_s2 = scalar(
+        "thrust_coeff_n_s2",
+        v.thrust_coeff_n_s2,
+        base.map(|b| b.thrust_coeff_n_s2),
+    )?;
     let gravity_m_s2 = scalar("gravity_m_s2", v.gravity_m_s2, base.map(|b| b.gravity_m_s2))?;
     let force_max_n = scalar("force_max_n", v.force_max_n, base.map(|b| b.force_max_n))?;
     let inertia_kg_m2 = match v.inertia_kg_m2.or(base.map(|b| b.inertia_kg_m2)) {
@@ -188,7 +253,12 @@ fn vehicle(ctx: &Ctx<'_>, raw: Option<RawVehicle>) -> Result<Vehicle> {
             }
             i
         }
-        None => return Err(ctx.missing("vehicle.inertia_kg_m2", "required when the vehicle has no `preset`")),
+        None => {
+            return Err(ctx.missing(
+                "vehicle.inertia_kg_m2",
+                "required when the vehicle has no `preset`",
+            ));
+        }
     };
     let rotors = match (v.frame, v.rotor) {
         (Some(_), Some(_)) => {
@@ -205,7 +275,10 @@ fn vehicle(ctx: &Ctx<'_>, raw: Option<RawVehicle>) -> Result<Vehicle> {
                 return Err(ctx.err(
                     "vehicle.rotor",
                     Problem::WrongType,
-                    format!("expected 4 [[vehicle.rotor]] tables (motors 1..4), got {}", list.len()),
+                    format!(
+                        "expected 4 [[vehicle.rotor]] tables (motors 1..4), got {}",
+                        list.len()
+                    ),
                 ));
             }
             let mut rotors = Vehicle::plus_rotors(arm_m);
@@ -244,10 +317,16 @@ fn vehicle(ctx: &Ctx<'_>, raw: Option<RawVehicle>) -> Result<Vehicle> {
 fn model(ctx: &Ctx<'_>, vehicle: Vehicle) -> Result<Model> {
     Model::new(vehicle).map_err(|e| {
         let (key, problem) = match &e {
-            VehicleError::NotPositive { name, .. } => (format!("vehicle.{name}"), Problem::OutOfRange),
-            VehicleError::RotorPosition { motor } => (format!("vehicle.rotor[{}]", motor - 1), Problem::NonFinite),
+            VehicleError::NotPositive { name, .. } => {
+                (format!("vehicle.{name}"), Problem::OutOfRange)
+            }
+            VehicleError::RotorPosition { motor } => {
+                (format!("vehicle.rotor[{}]", motor - 1), Problem::NonFinite)
+            }
             VehicleError::SingularAllocation => ("vehicle.rotor".to_owned(), Problem::Invalid),
-            VehicleError::CannotHover { .. } => ("vehicle.force_max_n".to_owned(), Problem::OutOfRange),
+            VehicleError::CannotHover { .. } => {
+                ("vehicle.force_max_n".to_owned(), Problem::OutOfRange)
+            }
         };
         ctx.err(&key, problem, e.to_string())
     })
@@ -255,7 +334,10 @@ fn model(ctx: &Ctx<'_>, vehicle: Vehicle) -> Result<Model> {
 
 fn plant(ctx: &Ctx<'_>, raw: Option<RawPlant>) -> Result<PlantKind> {
     let p = raw.ok_or_else(|| {
-        ctx.missing("plant", "the [plant] table is required (`model = \"paper\"` or `\"rigid_body\"`)")
+        ctx.missing(
+            "plant",
+            "the [plant] table is required (`model = \"paper\"` or `\"rigid_body\"`)",
+        )
     })?;
     match p.model {
         RawPlantModel::Paper => {
@@ -317,7 +399,10 @@ fn gain_vector(ctx: &Ctx<'_>, name: &str, values: &[f64]) -> Result<Vec4> {
         return Err(ctx.err(
             &key,
             Problem::WrongType,
-            format!("expected 4 positive numbers (φ, θ, ψ, h or motors 1..4), got {}", values.len()),
+            format!(
+                "expected 4 positive numbers (φ, θ, ψ, h or motors 1..4), got {}",
+                values.len()
+            ),
         ));
     }
     let mut v = Vec4::zeros();
@@ -328,7 +413,12 @@ fn gain_vector(ctx: &Ctx<'_>, name: &str, values: &[f64]) -> Result<Vec4> {
 }
 
 fn controller(ctx: &Ctx<'_>, raw: Option<RawController>) -> Result<(Gains, f64, f64)> {
-    let c = raw.ok_or_else(|| ctx.missing("controller", "the [controller] table is required (k1, k2, a, rate_hz)"))?;
+    let c = raw.ok_or_else(|| {
+        ctx.missing(
+            "controller",
+            "the [controller] table is required (k1, k2, a, rate_hz)",
+        )
+    })?;
     let gains = Gains {
         k1: gain_vector(ctx, "k1", &c.k1)?,
         k2: gain_vector(ctx, "k2", &c.k2)?,
@@ -388,7 +478,10 @@ fn sim(ctx: &Ctx<'_>, raw: Option<RawSim>, rate_hz: f64) -> Result<(f64, u64)> {
 
 fn initial(ctx: &Ctx<'_>, raw: Option<RawInitial>, plant: &PlantKind) -> Result<State> {
     let i = raw.ok_or_else(|| {
-        ctx.missing("initial", "the [initial] table is required (it may be empty: every key defaults to 0)")
+        ctx.missing(
+            "initial",
+            "the [initial] table is required (it may be empty: every key defaults to 0)",
+        )
     })?;
     let fields = [
         ("phi_rad", i.phi_rad),
@@ -409,7 +502,10 @@ fn initial(ctx: &Ctx<'_>, raw: Option<RawInitial>, plant: &PlantKind) -> Result<
             return Err(ctx.err(
                 &format!("initial.{name}"),
                 Problem::OutOfRange,
-                format!("|{}| must be below {MAX_TILT_RAD:.6} rad (60°), got {}", name, x[k]),
+                format!(
+                    "|{}| must be below {MAX_TILT_RAD:.6} rad (60°), got {}",
+                    name, x[k]
+                ),
             ));
         }
     }
@@ -418,10 +514,16 @@ fn initial(ctx: &Ctx<'_>, raw: Option<RawInitial>, plant: &PlantKind) -> Result<
         return Err(ctx.err(
             "initial.h_m",
             Problem::OutOfRange,
-            format!("must be ≥ 0 with plant.ground_contact (the ground is h = 0), got {}", x[3]),
+            format!(
+                "must be ≥ 0 with plant.ground_contact (the ground is h = 0), got {}",
+                x[3]
+            ),
         ));
     }
-    Ok(State::new(Vec4::new(x[0], x[1], x[2], x[3]), Vec4::new(x[4], x[5], x[6], x[7])))
+    Ok(State::new(
+        Vec4::new(x[0], x[1], x[2], x[3]),
+        Vec4::new(x[4], x[5], x[6], x[7]),
+    ))
 }
 
 fn harmonic(ctx: &Ctx<'_>, key: &str, h: &RawHarmonic) -> Result<Harmonic> {
@@ -437,8 +539,16 @@ fn axis(ctx: &Ctx<'_>, name: &str, raw: &RawAxis) -> Result<Vec<Term>> {
     for (j, t) in raw.terms.iter().enumerate() {
         let key = format!("reference.{name}.terms[{j}]");
         let amp = ctx.finite(&format!("{key}.amp"), t.amp)?;
-        let sin = t.sin.as_ref().map(|h| harmonic(ctx, &format!("{key}.sin"), h)).transpose()?;
-        let cos = t.cos.as_ref().map(|h| harmonic(ctx, &format!("{key}.cos"), h)).transpose()?;
+        let sin = t
+            .sin
+            .as_ref()
+            .map(|h| harmonic(ctx, &format!("{key}.sin"), h))
+            .transpose()?;
+        let cos = t
+            .cos
+            .as_ref()
+            .map(|h| harmonic(ctx, &format!("{key}.cos"), h))
+            .transpose()?;
         let smoothstep = match &t.smoothstep {
             Some(s) => Some(SmoothStep {
                 start_s: ctx.finite(&format!("{key}.smoothstep.start_s"), s.start_s)?,
@@ -446,14 +556,22 @@ fn axis(ctx: &Ctx<'_>, name: &str, raw: &RawAxis) -> Result<Vec<Term>> {
             }),
             None => None,
         };
-        terms.push(Term { amp, sin, cos, smoothstep });
+        terms.push(Term {
+            amp,
+            sin,
+            cos,
+            smoothstep,
+        });
     }
     Ok(terms)
 }
 
 fn reference(ctx: &Ctx<'_>, raw: Option<RawReference>) -> Result<Trajectory> {
     let r = raw.ok_or_else(|| {
-        ctx.missing("reference", "the [reference.phi_rad], .theta_rad, .psi_rad and .h_m tables are required")
+        ctx.missing(
+            "reference",
+            "the [reference.phi_rad], .theta_rad, .psi_rad and .h_m tables are required",
+        )
     })?;
     let traj = Trajectory::new([
         axis(ctx, "phi_rad", &r.phi_rad)?,
@@ -485,7 +603,11 @@ fn faults(ctx: &Ctx<'_>, raw: Vec<RawFault>, duration_s: f64) -> Result<FaultSch
     for (i, f) in raw.iter().enumerate() {
         let key = |name: &str| format!("fault[{i}].{name}");
         if !(1..=4).contains(&f.motor) {
-            return Err(ctx.err(&key("motor"), Problem::OutOfRange, format!("must be 1 ..= 4, got {}", f.motor)));
+            return Err(ctx.err(
+                &key("motor"),
+                Problem::OutOfRange,
+                format!("must be 1 ..= 4, got {}", f.motor),
+            ));
         }
         let start_s = ctx.nonneg(&key("start_s"), f.start_s)?;
         if start_s >= duration_s {
@@ -525,7 +647,11 @@ fn faults(ctx: &Ctx<'_>, raw: Vec<RawFault>, duration_s: f64) -> Result<FaultSch
             ("phase_rad", f.phase_rad.is_some()),
         ];
         let not_for = |name: &str, kind: &str| {
-            ctx.err(&key(name), Problem::UnknownKey, format!("not a key of `kind = \"{kind}\"` faults"))
+            ctx.err(
+                &key(name),
+                Problem::UnknownKey,
+                format!("not a key of `kind = \"{kind}\"` faults"),
+            )
         };
         let kind = match f.kind {
             RawFaultKind::Offset => {
@@ -534,7 +660,9 @@ fn faults(ctx: &Ctx<'_>, raw: Vec<RawFault>, duration_s: f64) -> Result<FaultSch
                 }
                 let bias_n = match f.bias_n {
                     Some(b) => ctx.nonneg(&key("bias_n"), b)?,
-                    None => return Err(ctx.missing(&key("bias_n"), "required for `kind = \"offset\"`")),
+                    None => {
+                        return Err(ctx.missing(&key("bias_n"), "required for `kind = \"offset\"`"));
+                    }
                 };
                 let amp_n = ctx.nonneg(&key("amp_n"), f.amp_n.unwrap_or(0.0))?;
                 if amp_n > bias_n {
@@ -555,7 +683,12 @@ fn faults(ctx: &Ctx<'_>, raw: Vec<RawFault>, duration_s: f64) -> Result<FaultSch
                     None => 0.0,
                 };
                 let phase_rad = ctx.finite(&key("phase_rad"), f.phase_rad.unwrap_or(0.0))?;
-                FaultKind::Offset { bias_n, amp_n, omega_rad_s, phase_rad }
+                FaultKind::Offset {
+                    bias_n,
+                    amp_n,
+                    omega_rad_s,
+                    phase_rad,
+                }
             }
             RawFaultKind::Partial => {
                 if let Some((name, _)) = offset_keys.iter().find(|(_, g)| *g) {
@@ -563,7 +696,11 @@ fn faults(ctx: &Ctx<'_>, raw: Vec<RawFault>, duration_s: f64) -> Result<FaultSch
                 }
                 let fraction = match f.fraction {
                     Some(x) => ctx.finite(&key("fraction"), x)?,
-                    None => return Err(ctx.missing(&key("fraction"), "required for `kind = \"partial\"`")),
+                    None => {
+                        return Err(
+                            ctx.missing(&key("fraction"), "required for `kind = \"partial\"`")
+                        );
+                    }
                 };
                 if !(fraction > 0.0 && fraction <= 1.0) {
                     return Err(ctx.err(
@@ -584,7 +721,13 @@ fn faults(ctx: &Ctx<'_>, raw: Vec<RawFault>, duration_s: f64) -> Result<FaultSch
                 FaultKind::Total
             }
         };
-        events.push(FaultEvent { motor: (f.motor - 1) as usize, start_s, ramp_s, end_s, kind });
+        events.push(FaultEvent {
+            motor: (f.motor - 1) as usize,
+            start_s,
+            ramp_s,
+            end_s,
+            kind,
+        });
     }
     Ok(FaultSchedule::new(events))
 }
@@ -629,7 +772,11 @@ fn criteria(ctx: &Ctx<'_>, raw: Vec<RawCriterion>) -> Result<Vec<Criterion>> {
                 return Err(ctx.missing(&key("max"), "a criterion needs `min`, `max` or both"));
             }
             (Some(lo), Some(hi)) if lo > hi => {
-                return Err(ctx.err(&key("min"), Problem::OutOfRange, format!("min = {lo} is above max = {hi}")));
+                return Err(ctx.err(
+                    &key("min"),
+                    Problem::OutOfRange,
+                    format!("min = {lo} is above max = {hi}"),
+                ));
             }
             _ => {}
         }
@@ -637,7 +784,12 @@ fn criteria(ctx: &Ctx<'_>, raw: Vec<RawCriterion>) -> Result<Vec<Criterion>> {
             RawLaw::Dobc => Law::Dobc,
             RawLaw::Backstepping => Law::Backstepping,
         };
-        out.push(Criterion { controller, metric: c.metric, min, max });
+        out.push(Criterion {
+            controller,
+            metric: c.metric,
+            min,
+            max,
+        });
     }
     Ok(out)
 }

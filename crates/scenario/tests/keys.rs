@@ -13,7 +13,11 @@ fn top_level_keys_and_their_defaults() {
     let s = parse(MINIMAL);
     assert_eq!(s.name, "minimal");
     assert_eq!(s.description, "", "description defaults to empty");
-    assert_eq!(s.output, OutputMapping::NormalizedForce, "output defaults to normalized_force");
+    assert_eq!(
+        s.output,
+        OutputMapping::NormalizedForce,
+        "output defaults to normalized_force"
+    );
     assert_eq!(s.origin, "test.toml");
     assert!(s.faults.events().is_empty() && s.criteria.is_empty());
     assert_eq!(s.fault_onset_s(), None);
@@ -46,7 +50,13 @@ fn vehicle_preset_fields_are_overridable_one_by_one() {
     assert_eq!(*s.model.vehicle(), v);
     // Only one field overridden: the rest is Table I.
     let s = parse(&MINIMAL.replace("preset = \"paper\"", "preset = \"paper\"\nmass_kg = 1.8"));
-    assert_eq!(s.vehicle, Vehicle { mass_kg: 1.8, ..Vehicle::paper() });
+    assert_eq!(
+        s.vehicle,
+        Vehicle {
+            mass_kg: 1.8,
+            ..Vehicle::paper()
+        }
+    );
 }
 
 #[test]
@@ -59,7 +69,13 @@ fn vehicle_without_preset_and_x_frame() {
     assert_eq!(s.vehicle.rotors, Vehicle::x_rotors(0.25));
     assert_eq!(s.vehicle.mass_kg, 1.5);
     let s = parse(&MINIMAL.replace("preset = \"paper\"", "preset = \"paper\"\nframe = \"x\""));
-    assert_eq!(s.vehicle, Vehicle { rotors: Vehicle::x_rotors(0.2), ..Vehicle::paper() });
+    assert_eq!(
+        s.vehicle,
+        Vehicle {
+            rotors: Vehicle::x_rotors(0.2),
+            ..Vehicle::paper()
+        }
+    );
 }
 
 #[test]
@@ -83,12 +99,31 @@ y_m = 0.2
 spin = "cw"
 "#;
     let s = parse(&MINIMAL.replace("[plant]", &format!("{rotors}\n[plant]")));
-    assert_eq!(s.vehicle.rotors, [
-        Rotor { x_m: 0.15, y_m: 0.2, spin: Spin::Ccw },
-        Rotor { x_m: -0.15, y_m: -0.2, spin: Spin::Ccw },
-        Rotor { x_m: 0.15, y_m: -0.2, spin: Spin::Cw },
-        Rotor { x_m: -0.15, y_m: 0.2, spin: Spin::Cw },
-    ]);
+    assert_eq!(
+        s.vehicle.rotors,
+        [
+            Rotor {
+                x_m: 0.15,
+                y_m: 0.2,
+                spin: Spin::Ccw
+            },
+            Rotor {
+                x_m: -0.15,
+                y_m: -0.2,
+                spin: Spin::Ccw
+            },
+            Rotor {
+                x_m: 0.15,
+                y_m: -0.2,
+                spin: Spin::Cw
+            },
+            Rotor {
+                x_m: -0.15,
+                y_m: 0.2,
+                spin: Spin::Cw
+            },
+        ]
+    );
     // B is derived from them: motor 1 at y = +0.2 gives roll row −y/l = −1.
     assert_eq!(s.model.b()[(0, 0)], -1.0);
 }
@@ -156,13 +191,27 @@ fn reference_terms_with_every_factor_and_their_defaults() {
     ));
     let terms = s.reference.terms(2);
     assert_eq!(terms.len(), 2);
-    assert_eq!(terms[0], Term {
-        amp: 0.2,
-        sin: Some(Harmonic { omega_rad_s: 1.5, start_s: 2.0, phase_rad: 0.3 }),
-        // start_s and phase_rad default to 0.
-        cos: Some(Harmonic { omega_rad_s: 0.7, start_s: 0.0, phase_rad: 0.0 }),
-        smoothstep: Some(SmoothStep { start_s: 1.0, duration_s: 4.0 }),
-    });
+    assert_eq!(
+        terms[0],
+        Term {
+            amp: 0.2,
+            sin: Some(Harmonic {
+                omega_rad_s: 1.5,
+                start_s: 2.0,
+                phase_rad: 0.3
+            }),
+            // start_s and phase_rad default to 0.
+            cos: Some(Harmonic {
+                omega_rad_s: 0.7,
+                start_s: 0.0,
+                phase_rad: 0.0
+            }),
+            smoothstep: Some(SmoothStep {
+                start_s: 1.0,
+                duration_s: 4.0
+            }),
+        }
+    );
     assert_eq!(terms[1], Term::constant(-0.1));
     // Empty axes are identically zero; the h axis is the constant 1 m of MINIMAL.
     assert!(s.reference.terms(0).is_empty());
@@ -217,32 +266,60 @@ start_s = 5.0
 ramp_s = 0.0
 "#;
     let s = parse(&format!("{MINIMAL}{faults}"));
-    assert_eq!(s.faults.events(), &[
-        FaultEvent {
-            motor: 0,
-            start_s: 1.0,
-            ramp_s: 0.5,
-            end_s: None,
-            // amp_n, omega_rad_s and phase_rad default to 0.
-            kind: FaultKind::Offset { bias_n: 2.0, amp_n: 0.0, omega_rad_s: 0.0, phase_rad: 0.0 },
-        },
-        FaultEvent {
-            motor: 1,
-            start_s: 2.0,
-            ramp_s: 0.0,
-            end_s: Some(3.0),
-            kind: FaultKind::Offset { bias_n: 1.0, amp_n: 0.5, omega_rad_s: 4.0, phase_rad: 0.25 },
-        },
-        FaultEvent { motor: 2, start_s: 2.0, ramp_s: 1.0, end_s: None, kind: FaultKind::Partial { fraction: 0.3 } },
-        FaultEvent { motor: 3, start_s: 5.0, ramp_s: 0.0, end_s: None, kind: FaultKind::Total },
-    ]);
+    assert_eq!(
+        s.faults.events(),
+        &[
+            FaultEvent {
+                motor: 0,
+                start_s: 1.0,
+                ramp_s: 0.5,
+                end_s: None,
+                // amp_n, omega_rad_s and phase_rad default to 0.
+                kind: FaultKind::Offset {
+                    bias_n: 2.0,
+                    amp_n: 0.0,
+                    omega_rad_s: 0.0,
+                    phase_rad: 0.0
+                },
+            },
+            FaultEvent {
+                motor: 1,
+                start_s: 2.0,
+                ramp_s: 0.0,
+                end_s: Some(3.0),
+                kind: FaultKind::Offset {
+                    bias_n: 1.0,
+                    amp_n: 0.5,
+                    omega_rad_s: 4.0,
+                    phase_rad: 0.25
+                },
+            },
+            FaultEvent {
+                motor: 2,
+                start_s: 2.0,
+                ramp_s: 1.0,
+                end_s: None,
+                kind: FaultKind::Partial { fraction: 0.3 }
+            },
+            FaultEvent {
+                motor: 3,
+                start_s: 5.0,
+                ramp_s: 0.0,
+                end_s: None,
+                kind: FaultKind::Total
+            },
+        ]
+    );
     assert_eq!(s.fault_onset_s(), Some(1.0));
 }
 
 #[test]
 fn noise_keys_seed_and_the_no_noise_default() {
     let s = parse(MINIMAL);
-    assert_eq!((s.noise, s.seed), (plant::sensors::SensorNoise::default(), 0));
+    assert_eq!(
+        (s.noise, s.seed),
+        (plant::sensors::SensorNoise::default(), 0)
+    );
     let s = parse(&format!(
         "{MINIMAL}\n[noise]\nseed = 1234\ngyro_std_rad_s = 0.1\naccel_std_m_s2 = 0.2\nbaro_std_m = 0.3\n\
          mag_std_gauss = 0.4\nattitude_std_rad = 0.5\nrate_std_rad_s = 0.6\naltitude_std_m = 0.7\nclimb_rate_std_m_s = 0.8\n"
@@ -250,16 +327,34 @@ fn noise_keys_seed_and_the_no_noise_default() {
     assert_eq!(s.seed, 1234);
     let n = s.noise;
     assert_eq!(
-        [n.gyro_std_rad_s, n.accel_std_m_s2, n.baro_std_m, n.mag_std_gauss],
+        [
+            n.gyro_std_rad_s,
+            n.accel_std_m_s2,
+            n.baro_std_m,
+            n.mag_std_gauss
+        ],
         [0.1, 0.2, 0.3, 0.4]
     );
     assert_eq!(
-        [n.attitude_std_rad, n.rate_std_rad_s, n.altitude_std_m, n.climb_rate_std_m_s],
+        [
+            n.attitude_std_rad,
+            n.rate_std_rad_s,
+            n.altitude_std_m,
+            n.climb_rate_std_m_s
+        ],
         [0.5, 0.6, 0.7, 0.8]
     );
     // Stds not given are 0 (exact).
-    let s = parse(&format!("{MINIMAL}\n[noise]\nseed = 7\naltitude_std_m = 0.01\n"));
-    assert_eq!(s.noise, plant::sensors::SensorNoise { altitude_std_m: 0.01, ..Default::default() });
+    let s = parse(&format!(
+        "{MINIMAL}\n[noise]\nseed = 7\naltitude_std_m = 0.01\n"
+    ));
+    assert_eq!(
+        s.noise,
+        plant::sensors::SensorNoise {
+            altitude_std_m: 0.01,
+            ..Default::default()
+        }
+    );
 }
 
 #[test]
@@ -270,8 +365,14 @@ fn criteria_keys_with_min_max_and_controller() {
     ));
     assert_eq!(s.criteria.len(), 2);
     let (a, b) = (&s.criteria[0], &s.criteria[1]);
-    assert_eq!((a.controller, a.metric.as_str(), a.min, a.max), (Law::Dobc, "tracking.post_fault.h_m.rms", None, Some(0.05)));
-    assert_eq!((b.controller, b.metric.as_str(), b.min, b.max), (Law::Backstepping, "force_n.max.3", Some(1.0), Some(9.0)));
+    assert_eq!(
+        (a.controller, a.metric.as_str(), a.min, a.max),
+        (Law::Dobc, "tracking.post_fault.h_m.rms", None, Some(0.05))
+    );
+    assert_eq!(
+        (b.controller, b.metric.as_str(), b.min, b.max),
+        (Law::Backstepping, "force_n.max.3", Some(1.0), Some(9.0))
+    );
     assert!(b.passes(1.0) && b.passes(9.0) && !b.passes(0.99) && !b.passes(f64::NAN));
 }
 
@@ -283,7 +384,12 @@ fn metric_paths_cover_the_run_object_of_the_contract() {
     sorted.sort_unstable();
     sorted.dedup();
     assert_eq!(sorted.len(), paths.len(), "duplicate metric path");
-    for p in ["tracking.pre_fault.psi_deg.max_abs", "fault_estimate.post_fault.rms_n.1", "force_n.min.0", "saturated_steps"] {
+    for p in [
+        "tracking.pre_fault.psi_deg.max_abs",
+        "fault_estimate.post_fault.rms_n.1",
+        "force_n.min.0",
+        "saturated_steps",
+    ] {
         assert!(paths.contains(&p), "{p}");
     }
 }

@@ -22,21 +22,33 @@ fn normalized_rotor_speed_is_the_square_root_since_thrust_goes_as_speed_squared(
 
 #[test]
 fn both_mappings_invert_exactly_on_the_actuator_range() {
-    for m in [OutputMapping::NormalizedForce, OutputMapping::NormalizedRotorSpeed] {
+    for m in [
+        OutputMapping::NormalizedForce,
+        OutputMapping::NormalizedRotorSpeed,
+    ] {
         for k in 0..=1000 {
             let f = F_MAX * k as f64 / 1000.0;
             let back = m.to_force(m.to_control(f, F_MAX), F_MAX);
             // sqrt then square: a few ulps of F_max.
-            assert!((back - f).abs() < 4.0 * f64::EPSILON * F_MAX, "{m:?} F = {f}: {back}");
+            assert!(
+                (back - f).abs() < 4.0 * f64::EPSILON * F_MAX,
+                "{m:?} F = {f}: {back}"
+            );
             let u = k as f64 / 1000.0;
-            assert!((m.to_control(m.to_force(u, F_MAX), F_MAX) - u).abs() < 4.0 * f64::EPSILON, "{m:?} u = {u}");
+            assert!(
+                (m.to_control(m.to_force(u, F_MAX), F_MAX) - u).abs() < 4.0 * f64::EPSILON,
+                "{m:?} u = {u}"
+            );
         }
     }
 }
 
 #[test]
 fn out_of_range_and_non_finite_inputs_are_clamped_never_propagated() {
-    for m in [OutputMapping::NormalizedForce, OutputMapping::NormalizedRotorSpeed] {
+    for m in [
+        OutputMapping::NormalizedForce,
+        OutputMapping::NormalizedRotorSpeed,
+    ] {
         assert_eq!(m.to_control(-1.0, F_MAX), 0.0);
         assert_eq!(m.to_control(20.0, F_MAX), 1.0);
         assert_eq!(m.to_control(f64::NAN, F_MAX), 0.0);
@@ -46,5 +58,8 @@ fn out_of_range_and_non_finite_inputs_are_clamped_never_propagated() {
         assert_eq!(m.to_force(f64::NAN, F_MAX), 0.0);
     }
     assert_eq!(OutputMapping::default(), OutputMapping::NormalizedForce);
-    assert_eq!(OutputMapping::NormalizedRotorSpeed.name(), "normalized_rotor_speed");
+    assert_eq!(
+        OutputMapping::NormalizedRotorSpeed.name(),
+        "normalized_rotor_speed"
+    );
 }

@@ -18,21 +18,45 @@ fn every_file_in_scenarios_loads_and_is_named_after_its_file() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "toml") {
             let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
-            assert_eq!(Some(s.name.as_str()), path.file_stem().and_then(|n| n.to_str()), "{}", path.display());
-            assert!(!s.description.is_empty(), "{} has no description", path.display());
+            assert_eq!(
+                Some(s.name.as_str()),
+                path.file_stem().and_then(|n| n.to_str()),
+                "{}",
+                path.display()
+            );
+            assert!(
+                !s.description.is_empty(),
+                "{} has no description",
+                path.display()
+            );
             names.push(s.name);
         }
     }
     names.sort();
-    assert_eq!(names, ["abrupt-fault", "lost-rotor", "noisy", "paper", "saturation", "x-frame"]);
+    assert_eq!(
+        names,
+        [
+            "abrupt-fault",
+            "lost-rotor",
+            "noisy",
+            "paper",
+            "saturation",
+            "x-frame"
+        ]
+    );
 }
 
 #[test]
 fn abrupt_fault_is_a_30_percent_step_on_motor_2_at_hover_on_the_rigid_body() {
     let s = load("abrupt-fault");
     assert!(matches!(s.plant, PlantKind::RigidBody(o) if o.ground_contact));
-    let [e] = s.faults.events() else { panic!("one fault expected") };
-    assert_eq!((e.motor, e.ramp_s, e.start_s, e.end_s), (1, 0.0, 10.0, None));
+    let [e] = s.faults.events() else {
+        panic!("one fault expected")
+    };
+    assert_eq!(
+        (e.motor, e.ramp_s, e.start_s, e.end_s),
+        (1, 0.0, 10.0, None)
+    );
     assert_eq!(e.kind, FaultKind::Partial { fraction: 0.3 });
     // Hovering at 5 m with zero attitude reference when the fault hits.
     let r = s.reference.eval(10.0);
@@ -43,29 +67,49 @@ fn abrupt_fault_is_a_30_percent_step_on_motor_2_at_hover_on_the_rigid_body() {
 #[test]
 fn saturation_loss_needs_more_than_f_max_in_transient_but_not_in_steady_state() {
     let s = load("saturation");
-    let [e] = s.faults.events() else { panic!("one fault expected") };
-    let FaultKind::Partial { fraction } = e.kind else { panic!("partial loss expected") };
+    let [e] = s.faults.events() else {
+        panic!("one fault expected")
+    };
+    let FaultKind::Partial { fraction } = e.kind else {
+        panic!("partial loss expected")
+    };
     let f_h = s.vehicle.hover_force_n();
     let steady_demand = f_h / (1.0 - fraction);
     // Steady compensation is feasible but within 5 % of the limit (9.43 N of 9.81 N) ...
     assert!(steady_demand < s.vehicle.force_max_n && steady_demand > 0.95 * s.vehicle.force_max_n);
     // ... and the criteria ask for the saturation to have happened.
-    assert!(s.criteria.iter().any(|c| c.controller == Law::Dobc && c.metric == "saturated_steps" && c.min == Some(1.0)));
+    assert!(
+        s.criteria.iter().any(|c| c.controller == Law::Dobc
+            && c.metric == "saturated_steps"
+            && c.min == Some(1.0))
+    );
 }
 
 #[test]
 fn lost_rotor_is_a_total_loss_with_no_tracking_criterion() {
     let s = load("lost-rotor");
-    let [e] = s.faults.events() else { panic!("one fault expected") };
+    let [e] = s.faults.events() else {
+        panic!("one fault expected")
+    };
     assert_eq!(e.kind, FaultKind::Total);
-    assert!(s.criteria.iter().all(|c| !c.metric.starts_with("tracking.")), "tracking is impossible after a lost rotor");
+    assert!(
+        s.criteria
+            .iter()
+            .all(|c| !c.metric.starts_with("tracking.")),
+        "tracking is impossible after a lost rotor"
+    );
 }
 
 #[test]
 fn noisy_is_the_paper_scenario_plus_state_noise() {
     let (s, p) = (load("noisy"), Scenario::paper());
     let n = s.noise;
-    assert!(n.attitude_std_rad > 0.0 && n.rate_std_rad_s > 0.0 && n.altitude_std_m > 0.0 && n.climb_rate_std_m_s > 0.0);
+    assert!(
+        n.attitude_std_rad > 0.0
+            && n.rate_std_rad_s > 0.0
+            && n.altitude_std_m > 0.0
+            && n.climb_rate_std_m_s > 0.0
+    );
     assert_eq!(s.seed, 1);
     let without_noise = Scenario {
         name: p.name.clone(),
@@ -82,19 +126,40 @@ fn noisy_is_the_paper_scenario_plus_state_noise() {
 #[test]
 fn x_frame_is_the_paper_setup_on_an_x_rigid_body_with_20_ms_motor_lag() {
     let (s, p) = (load("x-frame"), Scenario::paper());
-    assert_eq!(s.vehicle, Vehicle { rotors: Vehicle::x_rotors(0.2), ..Vehicle::paper() });
-    let PlantKind::RigidBody(o) = s.plant else { panic!("rigid body expected") };
+    assert_eq!(
+        s.vehicle,
+        Vehicle {
+            rotors: Vehicle::x_rotors(0.2),
+            ..Vehicle::paper()
+        }
+    );
+    let PlantKind::RigidBody(o) = s.plant else {
+        panic!("rigid body expected")
+    };
     assert_eq!(o.motor_time_constant_s, 0.02);
-    assert_eq!((s.gains, s.steps, &s.faults, &s.reference), (p.gains, p.steps, &p.faults, &p.reference));
+    assert_eq!(
+        (s.gains, s.steps, &s.faults, &s.reference),
+        (p.gains, p.steps, &p.faults, &p.reference)
+    );
 }
 
 #[test]
 fn every_file_builds_its_plant_at_its_initial_state() {
-    for name in ["paper", "abrupt-fault", "saturation", "lost-rotor", "noisy", "x-frame"] {
+    for name in [
+        "paper",
+        "abrupt-fault",
+        "saturation",
+        "lost-rotor",
+        "noisy",
+        "x-frame",
+    ] {
         let s = load(name);
         let p = s.build_plant();
         let x = dobc::kinematics::paper_state(&p.truth().state);
-        assert!((x.xi1 - s.initial.xi1).amax() < 1e-12 && (x.xi2 - s.initial.xi2).amax() < 1e-12, "{name}");
+        assert!(
+            (x.xi1 - s.initial.xi1).amax() < 1e-12 && (x.xi2 - s.initial.xi2).amax() < 1e-12,
+            "{name}"
+        );
         assert_eq!(p.faults(), &s.faults, "{name}");
     }
 }

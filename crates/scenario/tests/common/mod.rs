@@ -11,13 +11,18 @@ pub fn scenarios_dir() -> PathBuf {
 
 /// The text of `scenarios/paper.toml`.
 pub fn paper_text() -> String {
-    std::fs::read_to_string(scenarios_dir().join("paper.toml")).expect("scenarios/paper.toml is readable")
+    std::fs::read_to_string(scenarios_dir().join("paper.toml"))
+        .expect("scenarios/paper.toml is readable")
 }
 
 /// The paper scenario text with `from` (which must occur exactly once) replaced by `to`.
 pub fn paper_with(from: &str, to: &str) -> String {
     let text = paper_text();
-    assert_eq!(text.matches(from).count(), 1, "`{from}` must occur exactly once in paper.toml");
+    assert_eq!(
+        text.matches(from).count(),
+        1,
+        "`{from}` must occur exactly once in paper.toml"
+    );
     text.replacen(from, to, 1)
 }
 
@@ -39,9 +44,18 @@ pub fn refuse(text: &str, key: &str, problem: Problem, reason_parts: &[&str]) ->
     let msg = err.to_string();
     assert_eq!(err.key(), Some(key), "wrong key in: {msg}");
     assert_eq!(err.problem(), Some(problem), "wrong problem in: {msg}");
-    assert!(msg.starts_with("scenarios/bad.toml: "), "message does not name the file: {msg}");
-    assert!(msg.contains(&format!("key `{key}`")), "message does not name the key: {msg}");
-    assert!(msg.contains(problem.label()), "message does not name the problem: {msg}");
+    assert!(
+        msg.starts_with("scenarios/bad.toml: "),
+        "message does not name the file: {msg}"
+    );
+    assert!(
+        msg.contains(&format!("key `{key}`")),
+        "message does not name the key: {msg}"
+    );
+    assert!(
+        msg.contains(problem.label()),
+        "message does not name the problem: {msg}"
+    );
     for part in reason_parts {
         assert!(msg.contains(part), "message lacks `{part}`: {msg}");
     }
