@@ -1,0 +1,643 @@
+//! The GCS protocol, without sockets: a received message becomes answers, requests for the
+//! control loop, or nothing; a snapshot becomes the telemetry that is due on each link. The
+//! transport ([`super::hub`]) only moves bytes; everything that can be decided from the
+//! message and the last snapshot is decided here, and unit-tested.
+
+use super::encode::{self, CommFigures};
+use super::mode::Px4Mode;
+use super::streams::{IntervalRequest, STREAMS, Scheduler, stream_of_message};
+use super::types::{Event, Origin, Request, Setpoint, Severity, Snapshot, Ticket, VehicleCommand};
+use crate::error::CommandError;
+use crate::sim::{AUTOPILOT_COMPONENT_ID, CommandOutcome, FailureCommand, GeoOrigin, SYSTEM_ID};
+use fcs::params::{PARAMS, ParamStore};
+use mavlink::dialects::common::{
+    AttitudeTargetTypemask, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, MESSAGE_INTERVAL_DATA, MavCmd,
+    MavFrame, MavMessage, MavModeFlag, MavParamType, MavResult, PARAM_VALUE_DATA, PositionTargetTypemask,
+    SET_ATTITUDE_TARGET_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
+};
+use mavlink::{MavHeader, Message};
+use nalgebra::{Quaternion, UnitQuaternion};
+use num_traits::FromPrimitive;
+use std::net::SocketAddr;
+
+/// PX4's magic number in param2 of `MAV_CMD_COMPONENT_ARM_DISARM`: skip the checks.
+pub const FORCE_ARM_MAGIC: f32 = 21196.0;
+/// Largest deviation of a setpoint quaternion's norm from 1 that is renormalised (senders
+/// compute them in f32; 1e-2 leaves room) rather than refused.
+pub const SETPOINT_QUATERNION_TOLERANCE: f64 = 1e-2;
+/// Refusal texts of one kind are sent at most this often, autopilot clock [µs] (a flood of bad
+/// setpoints must not become a flood of `STATUSTEXT`).
+pub const REFUSAL_TEXT_INTERVAL_US: u64 = 1_000_000;
+
+/// Where a message goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dest {
+    /// One peer of one link (the sender of a request).
+    Peer {
+        /// Link index.
+        link: usize,
+        /// Peer address.
+        peer: SocketAddr,
+    },
+    /// Every peer of one link.
+    Link(usize),
+    /// Every peer of every link.
+    All,
+}
+
+/// What handling an input produced.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// Send a message.
+    Send(Dest, MavMessage),
+    /// Hand a request to the control loop.
+    Request(Request),
+    /// Parameters changed: persist this text (`fcs::params::ParamStore::to_text`).
+    PersistParams(String),
+}
+
+/// How an incoming message was classified (for counters).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Disposition {
+    /// Handled (answered, forwarded or applied).
+    Handled,
+    /// Addressed to another system or component.
+    NotForUs,
+    /// A message the autopilot has no use for (including our own echoed frames).
+    Ignored,
+    /// A well-formed message with content that was refused (told with a `STATUSTEXT` or an
+    /// answer).
+    Refused,
+}
+
+/// Configuration of the protocol.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoreConfig {
+    /// Geodetic position of home (the local NED origin).
+    pub home: GeoOrigin,
+    /// Control-loop period [s]: parameter changes must keep the gains valid for it
+    /// (`dobc::Gains::is_valid_for`).
+    pub control_dt_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum RefusalKind {
+    Setpoint,
+    Param,
+}
+
+/// The protocol state of the autopilot's GCS side.
+#[derive(Debug, Clone)]
+pub struct GcsCore {
+    config: CoreConfig,
+    params: ParamStore,
+    links: Vec<LinkProto>,
+    latest: Snapshot,
+    have_snapshot: bool,
+    last_refusal_text_us: [Option<u64>; 2],
+    refusals_since_text: [u64; 2],
+}
+
+#[derive(Debug, Clone)]
+struct LinkProto {
+    scheduler: Scheduler,
+    comm: CommFigures,
+}
+
+/// The `COMMAND_LONG` form of a command (`COMMAND_INT` is converted: x, y, z → param5..7).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CommandArgs {
+    command: MavCmd,
+    params: [f32; 7],
+}
+
+fn integer(name: &str, v: f32, range: std::ops::RangeInclusive<i64>) -> Result<i64, CommandError> {
+    if !(v.is_finite() && v.fract() == 0.0) {
+        return Err(CommandError::Denied(format!("{name} = {v} is not a whole number")));
+    }
+    let i = v as i64;
+    if !range.contains(&i) {
+        return Err(CommandError::Denied(format!("{name} = {i} is outside {}..={}", range.start(), range.end())));
+    }
+    Ok(i)
+}
+
+impl GcsCore {
+    /// A protocol for `links` GCS links with the current `params` (already loaded and
+    /// validated).
+    pub fn new(config: CoreConfig, params: ParamStore, links: usize) -> Self {
+        Self {
+            config,
+            params,
+            links: (0..links).map(|_| LinkProto { scheduler: Scheduler::new(), comm: CommFigures::default() }).collect(),
+            latest: Snapshot::default(),
+            have_snapshot: false,
+            last_refusal_text_us: [None; 2],
+            refusals_since_text: [0; 2],
+        }
+    }
+
+    /// The parameters as the GCS side holds them (authoritative for the protocol).
+    pub fn params(&self) -> &ParamStore {
+        &self.params
+    }
+
+    /// The last snapshot received.
+    pub fn latest(&self) -> &Snapshot {
+        &self.latest
+    }
+
+    /// The stream scheduler of `link`.
+    pub fn scheduler(&self, link: usize) -> Option<&Scheduler> {
+        self.links.get(link).map(|l| &l.scheduler)
+    }
+
+    /// Sets the link-quality figures `SYS_STATUS` reports for `link`.
+    pub fn set_comm(&mut self, link: usize, comm: CommFigures) {
+        if let Some(l) = self.links.get_mut(link) {
+            l.comm = comm;
+        }
+    }
+
+    /// How often the control loop must publish snapshots [µs]: the shortest interval of any
+    /// enabled stream on any link (`u64::MAX` when every stream is off).
+    pub fn snapshot_period_us(&self) -> u64 {
+        self.links.iter().filter_map(|l| l.scheduler.shortest_interval_us()).min().unwrap_or(u64::MAX)
+    }
+
+    /// The `HEARTBEAT` for the current state.
+    pub fn heartbeat(&self) -> MavMessage {
+        encode::heartbeat_for(self.latest.armed, self.latest.mode, self.latest.system_state)
+    }
+
+    /// A message arrived on `link` from `peer`.
+    pub fn on_message(
+        &mut self,
+        link: usize,
+        peer: SocketAddr,
+        header: &MavHeader,
+        message: &MavMessage,
+        out: &mut Vec<Output>,
+    ) -> Disposition {
+        if header.system_id == u32::from(SYSTEM_ID) && header.component_id == AUTOPILOT_COMPONENT_ID {
+            return Disposition::Ignored; // our own frame, echoed back by a router
+        }
+        if let Some(t) = message.target_system_id()
+            && t != 0
+            && t != SYSTEM_ID
+        {
+            return Disposition::NotForUs;
+        }
+        if let Some(c) = message.target_component_id()
+            && c != 0
+            && c != AUTOPILOT_COMPONENT_ID
+        {
+            return Disposition::NotForUs;
+        }
+        let origin = Origin {
+            link,
+            peer,
+            system_id: u8::try_from(header.system_id).unwrap_or(u8::MAX),
+            component_id: header.component_id,
+        };
+        match message {
+            MavMessage::COMMAND_LONG(d) => {
+                let args = CommandArgs {
+                    command: d.command,
+                    params: [d.param1, d.param2, d.param3, d.param4, d.param5, d.param6, d.param7],
+                };
+                self.command(origin, args, out)
+            }
+            MavMessage::COMMAND_INT(d) => self.command(origin, command_int_args(d), out),
+            MavMessage::PARAM_REQUEST_LIST(_) => {
+                for i in 0..self.params.len() {
+                    if let Some(m) = self.param_value(i) {
+                        out.push(Output::Send(Dest::Peer { link, peer }, m));
+                    }
+                }
+                Disposition::Handled
+            }
+            MavMessage::PARAM_REQUEST_READ(d) => {
+                let index = if d.param_index >= 0 {
+                    Some(d.param_index as usize)
+                } else {
+                    d.param_id.to_str().ok().and_then(|n| self.params.index_of(n.trim_end_matches('\0')))
+                };
+                match index.and_then(|i| self.param_value(i)) {
+                    Some(m) => {
+                        out.push(Output::Send(Dest::Peer { link, peer }, m));
+                        Disposition::Handled
+                    }
+                    // MAVLink: a parameter that does not exist is not answered.
+                    None => Disposition::Refused,
+                }
+            }
+            MavMessage::PARAM_SET(d) => self.param_set(origin, d.param_id.to_str().unwrap_or(""), d.param_value, out),
+            MavMessage::SET_ATTITUDE_TARGET(d) => self.attitude_setpoint(origin, d, out),
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => self.position_setpoint(origin, d, out),
+            MavMessage::TIMESYNC(d) => {
+                if d.tc1 == 0 {
+                    let now_ns = i64::try_from(self.latest.time_us.saturating_mul(1000)).unwrap_or(i64::MAX);
+                    out.push(Output::Send(
+                        Dest::Peer { link, peer },
+                        MavMessage::TIMESYNC(TIMESYNC_DATA {
+                            tc1: now_ns,
+                            ts1: d.ts1,
+                            target_system: origin.system_id,
+                            target_component: origin.component_id,
+                        }),
+                    ));
+                    Disposition::Handled
+                } else {
+                    Disposition::Ignored // an answer to someone else's request
+                }
+            }
+            _ => Disposition::Ignored,
+        }
+    }
+
+    /// A snapshot from the control loop: remember it, send a `HEARTBEAT` at once when the armed
+    /// state, mode or system state changed (so ground tools see it without waiting up to 1 s),
+    /// and the telemetry due on each link.
+    pub fn on_snapshot(&mut self, s: &Snapshot, out: &mut Vec<Output>) {
+        let changed = !self.have_snapshot
+            || s.armed != self.latest.armed
+            || s.mode != self.latest.mode
+            || s.system_state != self.latest.system_state;
+        self.latest = *s;
+        self.have_snapshot = true;
+        if changed {
+            out.push(Output::Send(Dest::All, self.heartbeat()));
+        }
+        let home = self.config.home;
+        for (i, l) in self.links.iter_mut().enumerate() {
+            let comm = l.comm;
+            l.scheduler.due(s.time_us, |stream| {
+                encode::telemetry(stream, s, &home, comm, |m| out.push(Output::Send(Dest::Link(i), m)));
+            });
+        }
+    }
+
+    /// An event from the control loop.
+    pub fn on_event(&mut self, e: &Event, out: &mut Vec<Output>) {
+        match *e {
+            Event::CommandAck { ticket, outcome } => out.push(Self::ack(ticket, outcome.result())),
+            Event::StatusText { severity, text } => {
+                out.push(Output::Send(Dest::All, encode::statustext(severity, text.as_str())));
+            }
+        }
+    }
+
+    /// The control loop's request channel was full: a command is answered
+    /// `MAV_RESULT_TEMPORARILY_REJECTED` (the sender retries); other requests are dropped.
+    pub fn request_dropped(&mut self, r: &Request, out: &mut Vec<Output>) {
+        if let Request::Command { ticket, .. } = r {
+            out.push(Self::ack(*ticket, MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
+        }
+    }
+
+    fn ack(ticket: Ticket, result: MavResult) -> Output {
+        let command = MavCmd::from_u16(ticket.command).unwrap_or(MavCmd::MAV_CMD_NAV_WAYPOINT);
+        Output::Send(
+            Dest::Peer { link: ticket.origin.link, peer: ticket.origin.peer },
+            MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                command,
+                result,
+                progress: 0,
+                result_param2: 0,
+                target_system: ticket.origin.system_id,
+                target_component: ticket.origin.component_id,
+            }),
+        )
+    }
+
+    fn command(&mut self, origin: Origin, a: CommandArgs, out: &mut Vec<Output>) -> Disposition {
+        let ticket = Ticket { origin, command: a.command as u16 };
+        let to = Dest::Peer { link: origin.link, peer: origin.peer };
+        match self.decode_command(origin.link, a) {
+            Ok(Decoded::Vehicle(command)) => {
+                out.push(Output::Request(Request::Command { ticket, command }));
+                Disposition::Handled
+            }
+            Ok(Decoded::Answer(messages)) => {
+                out.push(Self::ack(ticket, MavResult::MAV_RESULT_ACCEPTED));
+                for m in messages {
+                    out.push(Output::Send(to, m));
+                }
+                Disposition::Handled
+            }
+            Err(e) => {
+                out.push(Self::ack(ticket, e.result()));
+                if let CommandError::Denied(why) = &e {
+                    // Say why a well-formed command was refused; unsupported ones need no text.
+                    let text = format!("{}: {why}", command_short_name(a.command));
+                    out.push(Output::Send(to, encode::statustext(Severity::Warning, &text)));
+                }
+                Disposition::Refused
+            }
+        }
+    }
+
+    fn decode_command(&mut self, link: usize, a: CommandArgs) -> Result<Decoded, CommandError> {
+        let [p1, p2, p3, _p4, _p5, _p6, p7] = a.params;
+        match a.command {
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                let force = p2 == FORCE_ARM_MAGIC;
+                match integer("param1 (arm)", p1, 0..=1)? {
+                    1 => Ok(Decoded::Vehicle(VehicleCommand::Arm { force })),
+                    _ => Ok(Decoded::Vehicle(VehicleCommand::Disarm { force })),
+                }
+            }
+            MavCmd::MAV_CMD_NAV_TAKEOFF => {
+                let altitude_m = if p7.is_nan() || p7 == 0.0 {
+                    None
+                } else if p7.is_finite() && p7 > 0.0 {
+                    Some(f64::from(p7))
+                } else {
+                    return Err(CommandError::Denied(format!("param7 (altitude above home) = {p7} m")));
+                };
+                Ok(Decoded::Vehicle(VehicleCommand::Takeoff { altitude_m }))
+            }
+            MavCmd::MAV_CMD_NAV_LAND => Ok(Decoded::Vehicle(VehicleCommand::Land)),
+            MavCmd::MAV_CMD_DO_SET_MODE => {
+                let base = integer("param1 (base mode)", p1, 0..=255)?;
+                if base & i64::from(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits()) == 0 {
+                    return Err(CommandError::Denied(
+                        "param1 needs MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: modes are PX4 custom modes".into(),
+                    ));
+                }
+                let main = integer("param2 (main mode)", p2, 0..=255)? as u8;
+                let sub = if p3.is_nan() { 0 } else { integer("param3 (sub mode)", p3, 0..=255)? as u8 };
+                Ok(Decoded::Vehicle(VehicleCommand::SetMode(Px4Mode::new(main, sub))))
+            }
+            MavCmd::MAV_CMD_INJECT_FAILURE => {
+                let d = COMMAND_LONG_DATA {
+                    param1: a.params[0],
+                    param2: a.params[1],
+                    param3: a.params[2],
+                    param4: a.params[3],
+                    param5: a.params[4],
+                    param6: a.params[5],
+                    param7: a.params[6],
+                    command: a.command,
+                    target_system: SYSTEM_ID,
+                    target_component: AUTOPILOT_COMPONENT_ID,
+                    confirmation: 0,
+                };
+                Ok(Decoded::Vehicle(VehicleCommand::InjectFailure(FailureCommand::from_command_long(&d)?)))
+            }
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                let id = integer("param1 (message id)", p1, 0..=i64::from(u32::MAX))? as u32;
+                let def = stream_of_message(id).ok_or_else(|| {
+                    CommandError::Denied(format!("message {id} is not a telemetry stream of this autopilot"))
+                })?;
+                let request = IntervalRequest::from_param(p2)?;
+                if let Some(l) = self.links.get_mut(link) {
+                    l.scheduler.set(def.stream, request);
+                }
+                Ok(Decoded::Answer(Vec::new()))
+            }
+            MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL => {
+                let id = integer("param1 (message id)", p1, 0..=i64::from(u16::MAX))? as u32;
+                Ok(Decoded::Answer(vec![self.message_interval(link, id)]))
+            }
+            MavCmd::MAV_CMD_REQUEST_MESSAGE => {
+                let id = integer("param1 (message id)", p1, 0..=i64::from(u32::MAX))? as u32;
+                Ok(Decoded::Answer(self.requested_message(link, id, p2)?))
+            }
+            MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => Ok(Decoded::Answer(vec![encode::autopilot_version()])),
+            other => Err(CommandError::Unsupported(format!("{other:?}"))),
+        }
+    }
+
+    fn message_interval(&self, link: usize, id: u32) -> MavMessage {
+        let interval_us = match (id, stream_of_message(id)) {
+            (0, _) => 1_000_000, // HEARTBEAT, fixed at 1 Hz (wall clock)
+            (_, Some(def)) => match self.links.get(link).and_then(|l| l.scheduler.interval_us(def.stream)) {
+                Some(us) => i32::try_from(us).unwrap_or(i32::MAX),
+                None => -1,
+            },
+            (_, None) => 0, // "not available"
+        };
+        MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA { interval_us, message_id: u16::try_from(id).unwrap_or(0) })
+    }
+
+    fn requested_message(&self, link: usize, id: u32, p2: f32) -> Result<Vec<MavMessage>, CommandError> {
+        const HEARTBEAT: u32 = 0;
+        const AUTOPILOT_VERSION: u32 = 148;
+        const MESSAGE_INTERVAL: u32 = 244;
+        let mut v = Vec::new();
+        match id {
+            HEARTBEAT => v.push(self.heartbeat()),
+            AUTOPILOT_VERSION => v.push(encode::autopilot_version()),
+            MESSAGE_INTERVAL => {
+                let of = integer("param2 (message id)", p2, 0..=i64::from(u16::MAX))? as u32;
+                v.push(self.message_interval(link, of));
+            }
+            _ => {
+                let def = stream_of_message(id).ok_or_else(|| {
+                    CommandError::Denied(format!("message {id} is not one this autopilot sends on request"))
+                })?;
+                let comm = self.links.get(link).map(|l| l.comm).unwrap_or_default();
+                encode::telemetry(def.stream, &self.latest, &self.config.home, comm, |m| v.push(m));
+            }
+        }
+        Ok(v)
+    }
+
+    fn param_value(&self, index: usize) -> Option<MavMessage> {
+        let (def, value) = self.params.get_index(index)?;
+        Some(MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+            param_value: value,
+            param_count: u16::try_from(self.params.len()).unwrap_or(u16::MAX),
+            param_index: u16::try_from(index).unwrap_or(u16::MAX),
+            param_id: def.name.into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        }))
+    }
+
+    fn param_set(&mut self, origin: Origin, name: &str, value: f32, out: &mut Vec<Output>) -> Disposition {
+        let name = name.trim_end_matches('\0');
+        let Some(index) = self.params.index_of(name) else {
+            // MAVLink: an unknown parameter is not answered. Say so once in a while.
+            let text = format!("PARAM_SET {name}: no such parameter");
+            self.refusal_text(RefusalKind::Param, &text, out);
+            return Disposition::Refused;
+        };
+        let old = self.params.get_index(index).map(|(_, v)| v).unwrap_or(f32::NAN);
+        match self.check_param(index, value) {
+            Ok(candidate) => {
+                let changed = old.to_bits() != value.to_bits();
+                if changed {
+                    self.params = candidate;
+                    out.push(Output::Request(Request::Param { index, value }));
+                    out.push(Output::PersistParams(self.params.to_text()));
+                }
+                // PX4 tells every link about a change (other ground tools keep their copy right).
+                if let Some(m) = self.param_value(index) {
+                    out.push(Output::Send(if changed { Dest::All } else { Dest::Link(origin.link) }, m));
+                }
+                Disposition::Handled
+            }
+            Err(why) => {
+                // Refused: the old value goes back, and a text says why.
+                if let Some(m) = self.param_value(index) {
+                    out.push(Output::Send(Dest::Link(origin.link), m));
+                }
+                out.push(Output::Send(
+                    Dest::Peer { link: origin.link, peer: origin.peer },
+                    encode::statustext(Severity::Warning, &format!("{name}={value} refused: {why}")),
+                ));
+                Disposition::Refused
+            }
+        }
+    }
+
+    /// The store with `index` set to `value`, if every check passes: the declaration (finite,
+    /// range, kind), the cross-parameter consistency, and gains valid for the loop period.
+    fn check_param(&self, index: usize, value: f32) -> Result<ParamStore, String> {
+        let mut candidate = self.params.clone();
+        candidate.set_index(index, value).map_err(|e| e.reason.to_string())?;
+        candidate.check().map_err(|e| e.to_string())?;
+        if !candidate.gains().is_valid_for(self.config.control_dt_s) {
+            return Err(format!(
+                "observer gain × loop period must be ≤ {} (dt = {} s)",
+                dobc::MAX_A_DT,
+                self.config.control_dt_s
+            ));
+        }
+        Ok(candidate)
+    }
+
+    fn refusal_text(&mut self, kind: RefusalKind, text: &str, out: &mut Vec<Output>) {
+        let k = kind as usize;
+        let now = self.latest.time_us;
+        self.refusals_since_text[k] += 1;
+        let due = match self.last_refusal_text_us[k] {
+            None => true,
+            Some(last) => now < last || now - last >= REFUSAL_TEXT_INTERVAL_US,
+        };
+        if due {
+            let n = self.refusals_since_text[k];
+            let text = if n > 1 { format!("{text} (+{} more)", n - 1) } else { text.to_owned() };
+            out.push(Output::Send(Dest::All, encode::statustext(Severity::Warning, &text)));
+            self.last_refusal_text_us[k] = Some(now);
+            self.refusals_since_text[k] = 0;
+        }
+    }
+
+    fn attitude_setpoint(&mut self, origin: Origin, d: &SET_ATTITUDE_TARGET_DATA, out: &mut Vec<Output>) -> Disposition {
+        match decode_attitude_setpoint(d) {
+            Ok(setpoint) => {
+                out.push(Output::Request(Request::Setpoint { origin, setpoint }));
+                Disposition::Handled
+            }
+            Err(why) => {
+                self.refusal_text(RefusalKind::Setpoint, &format!("SET_ATTITUDE_TARGET refused: {why}"), out);
+                Disposition::Refused
+            }
+        }
+    }
+
+    fn position_setpoint(
+        &mut self,
+        origin: Origin,
+        d: &SET_POSITION_TARGET_LOCAL_NED_DATA,
+        out: &mut Vec<Output>,
+    ) -> Disposition {
+        match decode_position_setpoint(d) {
+            Ok(setpoint) => {
+                out.push(Output::Request(Request::Setpoint { origin, setpoint }));
+                Disposition::Handled
+            }
+            Err(why) => {
+                self.refusal_text(RefusalKind::Setpoint, &format!("SET_POSITION_TARGET refused: {why}"), out);
+                Disposition::Refused
+            }
+        }
+    }
+}
+
+enum Decoded {
+    Vehicle(VehicleCommand),
+    Answer(Vec<MavMessage>),
+}
+
+fn command_int_args(d: &COMMAND_INT_DATA) -> CommandArgs {
+    CommandArgs { command: d.command, params: [d.param1, d.param2, d.param3, d.param4, d.x as f32, d.y as f32, d.z] }
+}
+
+fn command_short_name(c: MavCmd) -> String {
+    let s = format!("{c:?}");
+    s.strip_prefix("MAV_CMD_").map(str::to_owned).unwrap_or(s)
+}
+
+/// Decodes and validates a `SET_ATTITUDE_TARGET`: the quaternion must be given, finite and of
+/// unit norm (within [`SETPOINT_QUATERNION_TOLERANCE`]); body rates are not used (the shaper
+/// derives the reference rates); thrust is passed on when not masked out and finite.
+pub fn decode_attitude_setpoint(d: &SET_ATTITUDE_TARGET_DATA) -> Result<Setpoint, String> {
+    if d.type_mask.contains(AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE) {
+        return Err("attitude masked out (rate-only setpoints are not supported)".into());
+    }
+    if let Some((i, v)) = d.q.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(format!("q[{i}] = {v} is not finite"));
+    }
+    let q = Quaternion::new(f64::from(d.q[0]), f64::from(d.q[1]), f64::from(d.q[2]), f64::from(d.q[3]));
+    let norm = q.norm();
+    if (norm - 1.0).abs() > SETPOINT_QUATERNION_TOLERANCE {
+        return Err(format!("quaternion norm {norm:.4}, expected 1"));
+    }
+    let uq = UnitQuaternion::new_normalize(q);
+    let (roll_rad, pitch_rad, yaw_rad) = uq.euler_angles();
+    let thrust = if d.type_mask.contains(AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE) {
+        None
+    } else if d.thrust.is_finite() {
+        Some(f64::from(d.thrust))
+    } else {
+        return Err(format!("thrust = {} is not finite", d.thrust));
+    };
+    Ok(Setpoint::Attitude { roll_rad, pitch_rad, yaw_rad, q_wxyz: [uq.w, uq.i, uq.j, uq.k], thrust })
+}
+
+/// Decodes and validates a `SET_POSITION_TARGET_LOCAL_NED` in `MAV_FRAME_LOCAL_NED`: z (as
+/// altitude h = −z), vz (as a climb rate, when z is masked out), yaw and yaw rate; every field
+/// used must be finite. x, y, vx, vy and accelerations are not controlled and are ignored.
+pub fn decode_position_setpoint(d: &SET_POSITION_TARGET_LOCAL_NED_DATA) -> Result<Setpoint, String> {
+    if d.coordinate_frame != MavFrame::MAV_FRAME_LOCAL_NED {
+        return Err(format!("frame {:?}; only MAV_FRAME_LOCAL_NED", d.coordinate_frame));
+    }
+    let m = d.type_mask;
+    let used = |ignore: PositionTargetTypemask, name: &str, v: f32| -> Result<Option<f64>, String> {
+        if m.contains(ignore) {
+            Ok(None)
+        } else if v.is_finite() {
+            Ok(Some(f64::from(v)))
+        } else {
+            Err(format!("{name} = {v} is not finite"))
+        }
+    };
+    let z = used(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Z_IGNORE, "z", d.z)?;
+    let vz = if z.is_none() { used(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VZ_IGNORE, "vz", d.vz)? } else { None };
+    let yaw = used(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_IGNORE, "yaw", d.yaw)?;
+    let yaw_rate = if yaw.is_none() {
+        used(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE, "yaw_rate", d.yaw_rate)?
+    } else {
+        None
+    };
+    Ok(Setpoint::Position {
+        altitude_m: z.map(|z| -z),
+        climb_rate_m_s: vz.map(|v| -v),
+        yaw_rad: yaw,
+        yaw_rate_rad_s: yaw_rate,
+    })
+}
+
+/// Every stream's default interval, for documentation tests: `(name, Hz or 0 = on request)`.
+pub fn default_rates_hz() -> Vec<(&'static str, f64)> {
+    STREAMS.iter().map(|d| (d.name, d.default_interval_us.map_or(0.0, |us| 1e6 / us as f64))).collect()
+}
+
+/// The declared parameter count (MAVLink `param_count`).
+pub fn param_count() -> usize {
+    PARAMS.len()
+}

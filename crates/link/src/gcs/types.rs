@@ -1,0 +1,288 @@
+//! What the control loop and the GCS side exchange, in the project's own types (no MAVLink
+//! message appears here): [`Request`]s in (commands, setpoints, parameter changes),
+//! [`Snapshot`]s and [`Event`]s out.
+
+use super::mode::Px4Mode;
+use crate::sim::{CommandOutcome, FailureCommand};
+use fcs::text::Text;
+use std::net::SocketAddr;
+
+/// Where a request came from: the GCS link, the peer address on it, and the sender's MAVLink
+/// system and component (the `COMMAND_ACK` goes back to them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Origin {
+    /// Index of the GCS link (order of the `--gcs` list).
+    pub link: usize,
+    /// The peer's UDP address.
+    pub peer: SocketAddr,
+    /// Sender system id.
+    pub system_id: u8,
+    /// Sender component id.
+    pub component_id: u8,
+}
+
+/// A command waiting for its answer: hand it back to [`crate::gcs::ControlPort::ack`]. It
+/// carries the MAVLink command id so the answer names the right command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Ticket {
+    pub(crate) origin: Origin,
+    pub(crate) command: u16,
+}
+
+impl Ticket {
+    /// Where the command came from.
+    pub fn origin(&self) -> &Origin {
+        &self.origin
+    }
+
+    /// The MAVLink command id (`MAV_CMD_*`), for logs.
+    pub fn command_id(&self) -> u16 {
+        self.command
+    }
+}
+
+/// A vehicle command from a ground tool, decoded and checked for well-formed parameters.
+/// The control loop decides whether it can be carried out (prearm checks, mode rules) and
+/// answers through [`crate::gcs::ControlPort::ack`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum VehicleCommand {
+    /// `MAV_CMD_COMPONENT_ARM_DISARM` param1 = 1; `force` when param2 = 21196.
+    Arm {
+        /// Skip the prearm checks (PX4's magic number 21196).
+        force: bool,
+    },
+    /// `MAV_CMD_COMPONENT_ARM_DISARM` param1 = 0; `force` when param2 = 21196 (disarm in air).
+    Disarm {
+        /// Disarm even in the air.
+        force: bool,
+    },
+    /// `MAV_CMD_NAV_TAKEOFF`: climb to `altitude_m` above home (param7); `None` when param7
+    /// is NaN or 0 (use `MIS_TAKEOFF_ALT`).
+    Takeoff {
+        /// Target altitude above home [m], if given.
+        altitude_m: Option<f64>,
+    },
+    /// `MAV_CMD_NAV_LAND`: descend where we are and disarm on touchdown.
+    Land,
+    /// `MAV_CMD_DO_SET_MODE` with `MAV_MODE_FLAG_CUSTOM_MODE_ENABLED`: switch to this mode.
+    SetMode(Px4Mode),
+    /// `MAV_CMD_INJECT_FAILURE`, to forward to the plant on the sim link; its `COMMAND_ACK`
+    /// is relayed back with [`crate::gcs::ControlPort::ack`].
+    InjectFailure(FailureCommand),
+}
+
+/// A setpoint streamed by a ground tool (accepted in OFFBOARD; the stream also keeps OFFBOARD
+/// alive). Values are finite: non-finite setpoints are refused at the link with a
+/// `STATUSTEXT` and never reach the control loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Setpoint {
+    /// `SET_ATTITUDE_TARGET`: attitude as roll, pitch, yaw (ZYX Euler angles of the
+    /// quaternion, body FRD → NED) [rad].
+    Attitude {
+        /// φ reference [rad].
+        roll_rad: f64,
+        /// θ reference [rad].
+        pitch_rad: f64,
+        /// ψ reference [rad].
+        yaw_rad: f64,
+        /// The quaternion as sent, (w, x, y, z), normalised.
+        q_wxyz: [f64; 4],
+        /// Collective thrust 0..1 when the sender did not mask it out (the altitude loop
+        /// owns thrust here; it is passed on for information).
+        thrust: Option<f64>,
+    },
+    /// `SET_POSITION_TARGET_LOCAL_NED` in `MAV_FRAME_LOCAL_NED`: the fields the controller
+    /// can follow (it controls φ, θ, ψ and h; x/y are not controlled).
+    Position {
+        /// Altitude reference h = −z [m], when z is not masked out.
+        altitude_m: Option<f64>,
+        /// Climb-rate request −vz [m/s], when vz is not masked out and z is.
+        climb_rate_m_s: Option<f64>,
+        /// Yaw reference [rad], when not masked out.
+        yaw_rad: Option<f64>,
+        /// Yaw-rate request [rad/s], when not masked out and yaw is.
+        yaw_rate_rad_s: Option<f64>,
+    },
+}
+
+/// What the GCS side asks of the control loop; drained with
+/// [`crate::gcs::ControlPort::try_recv`] and applied at the next control step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Request {
+    /// A command; answer it with [`crate::gcs::ControlPort::ack`] (every command must be
+    /// answered).
+    Command {
+        /// Give it back with the answer.
+        ticket: Ticket,
+        /// What to do.
+        command: VehicleCommand,
+    },
+    /// A setpoint.
+    Setpoint {
+        /// Who sent it.
+        origin: Origin,
+        /// The setpoint.
+        setpoint: Setpoint,
+    },
+    /// A parameter change already validated against `fcs::params` (range, kind, cross-checks
+    /// and gains valid for the loop period) and persisted: apply it from the next step.
+    Param {
+        /// Index in `fcs::params::PARAMS`.
+        index: usize,
+        /// New value.
+        value: f32,
+    },
+}
+
+/// `STATUSTEXT` severity (MAVLink `MAV_SEVERITY`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Severity {
+    /// System is unusable.
+    Emergency,
+    /// Action must be taken immediately.
+    Alert,
+    /// Critical conditions (e.g. a motor fault).
+    Critical,
+    /// Error conditions.
+    Error,
+    /// Warning conditions (e.g. a refused setpoint).
+    Warning,
+    /// Normal but significant.
+    Notice,
+    /// Informational.
+    Info,
+    /// Debug.
+    Debug,
+}
+
+/// What the control loop tells the GCS side besides snapshots.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    /// The answer to a command.
+    CommandAck {
+        /// The ticket of the command.
+        ticket: Ticket,
+        /// The result.
+        outcome: CommandOutcome,
+    },
+    /// A `STATUSTEXT` to every link.
+    StatusText {
+        /// Severity.
+        severity: Severity,
+        /// Text (≤ 50 bytes).
+        text: Text,
+    },
+}
+
+/// Landed state (MAVLink `MAV_LANDED_STATE`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LandedState {
+    /// Not known yet.
+    #[default]
+    Undefined,
+    /// On the ground.
+    OnGround,
+    /// Taking off.
+    Takeoff,
+    /// Flying.
+    InAir,
+    /// Landing.
+    Landing,
+}
+
+/// Overall system state (MAVLink `MAV_STATE`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SystemState {
+    /// Booting: no state from the plant yet.
+    #[default]
+    Boot,
+    /// Ready, disarmed.
+    Standby,
+    /// Armed.
+    Active,
+    /// A fault is active (e.g. a detected motor fault, a lost sim link).
+    Critical,
+    /// Emergency (e.g. a failsafe landing).
+    Emergency,
+}
+
+/// Everything the telemetry streams report, as the control loop saw it at `time_us`
+/// (autopilot clock: sim time in lockstep). Published by the control loop when
+/// [`crate::gcs::ControlPort::snapshot_due`] says so; plain data, `Copy`, no allocation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Snapshot {
+    /// Autopilot clock [µs].
+    pub time_us: u64,
+    /// Motors armed.
+    pub armed: bool,
+    /// Flight mode.
+    pub mode: Px4Mode,
+    /// Overall state.
+    pub system_state: SystemState,
+    /// Landed state.
+    pub landed: LandedState,
+    /// Prearm checks pass (SYS_STATUS `MAV_SYS_STATUS_PREARM_CHECK` health).
+    pub prearm_ok: bool,
+    /// The state is fresh from the plant (sensor bits of SYS_STATUS healthy).
+    pub sensors_ok: bool,
+    /// Attitude, body FRD → NED, (w, x, y, z).
+    pub attitude_q_wxyz: [f64; 4],
+    /// Roll, pitch, yaw (ZYX Euler) [rad].
+    pub euler_rad: [f64; 3],
+    /// Body rates FRD (p, q, r) [rad/s].
+    pub rates_frd_rad_s: [f64; 3],
+    /// Position NED relative to home [m].
+    pub position_ned_m: [f64; 3],
+    /// Velocity NED [m/s].
+    pub velocity_ned_m_s: [f64; 3],
+    /// Reference attitude (φd, θd, ψd) [rad].
+    pub target_euler_rad: [f64; 3],
+    /// Reference attitude rates (φ̇d, θ̇d, ψ̇d) [rad/s].
+    pub target_euler_rate_rad_s: [f64; 3],
+    /// Reference altitude hd above home [m].
+    pub target_altitude_m: f64,
+    /// Reference climb rate ḣd [m/s].
+    pub target_climb_rate_m_s: f64,
+    /// Commanded (limited) force per motor [N].
+    pub force_cmd_n: [f64; 4],
+    /// Largest force of one motor [N] (normalises ATTITUDE_TARGET.thrust).
+    pub force_max_n: f64,
+    /// Observer estimate ΔF̂ per motor [N] (negative = lost force), eq. (13).
+    pub df_hat_n: [f64; 4],
+    /// Per motor: the fault detector flags it.
+    pub motor_fault: [bool; 4],
+}
+
+impl Default for Snapshot {
+    fn default() -> Self {
+        Self {
+            time_us: 0,
+            armed: false,
+            mode: Px4Mode::ALTCTL,
+            system_state: SystemState::Boot,
+            landed: LandedState::Undefined,
+            prearm_ok: false,
+            sensors_ok: false,
+            attitude_q_wxyz: [1.0, 0.0, 0.0, 0.0],
+            euler_rad: [0.0; 3],
+            rates_frd_rad_s: [0.0; 3],
+            position_ned_m: [0.0; 3],
+            velocity_ned_m_s: [0.0; 3],
+            target_euler_rad: [0.0; 3],
+            target_euler_rate_rad_s: [0.0; 3],
+            target_altitude_m: 0.0,
+            target_climb_rate_m_s: 0.0,
+            force_cmd_n: [0.0; 4],
+            force_max_n: 1.0,
+            df_hat_n: [0.0; 4],
+            motor_fault: [false; 4],
+        }
+    }
+}
+
+impl Snapshot {
+    /// True when every motor is healthy (SYS_STATUS `MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS`).
+    pub fn motors_healthy(&self) -> bool {
+        !self.motor_fault.iter().any(|f| *f)
+    }
+}
