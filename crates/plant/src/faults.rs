@@ -14,7 +14,12 @@ pub enum FaultKind {
     /// An additive loss in newtons, independent of the command:
     /// `ΔF = −(bias_n + amp_n sin(omega_rad_s (t − start) + phase_rad)) · ramp(t)`.
     /// The paper's faults are all of this kind.
-    Offset { bias_n: f64, amp_n: f64, omega_rad_s: f64, phase_rad: f64 },
+    Offset {
+        bias_n: f64,
+        amp_n: f64,
+        omega_rad_s: f64,
+        phase_rad: f64,
+    },
     /// Loss of a fraction (0..1) of the commanded force: `ΔF = −fraction · F_cmd · ramp(t)`
     /// (MAVLink `FAILURE_TYPE_SLOW` with param4 = fraction).
     Partial { fraction: f64 },
@@ -43,7 +48,11 @@ impl FaultEvent {
         if t_s < self.start_s || self.end_s.is_some_and(|e| t_s >= e) {
             return 0.0;
         }
-        if self.ramp_s > 0.0 { smoothstep5((t_s - self.start_s) / self.ramp_s).0 } else { 1.0 }
+        if self.ramp_s > 0.0 {
+            smoothstep5((t_s - self.start_s) / self.ramp_s).0
+        } else {
+            1.0
+        }
     }
 
     /// ΔF of this event alone at `t_s` for command `force_cmd_n` of its motor (before clamping).
@@ -53,9 +62,12 @@ impl FaultEvent {
             return 0.0;
         }
         let loss = match self.kind {
-            FaultKind::Offset { bias_n, amp_n, omega_rad_s, phase_rad } => {
-                bias_n + amp_n * (omega_rad_s * (t_s - self.start_s) + phase_rad).sin()
-            }
+            FaultKind::Offset {
+                bias_n,
+                amp_n,
+                omega_rad_s,
+                phase_rad,
+            } => bias_n + amp_n * (omega_rad_s * (t_s - self.start_s) + phase_rad).sin(),
             FaultKind::Partial { fraction } => fraction * force_cmd_n.max(0.0),
             FaultKind::Total => force_cmd_n.max(0.0),
         };
@@ -129,7 +141,12 @@ mod tests {
             start_s: 12.0,
             ramp_s: 1.0,
             end_s: None,
-            kind: FaultKind::Offset { bias_n: 1.4715, amp_n: 0.0, omega_rad_s: 0.0, phase_rad: 0.0 },
+            kind: FaultKind::Offset {
+                bias_n: 1.4715,
+                amp_n: 0.0,
+                omega_rad_s: 0.0,
+                phase_rad: 0.0,
+            },
         }
     }
 
@@ -148,7 +165,12 @@ mod tests {
             start_s: 1.0,
             ramp_s: 0.0,
             end_s: None,
-            kind: FaultKind::Offset { bias_n: 10.0, amp_n: 0.0, omega_rad_s: 0.0, phase_rad: 0.0 },
+            kind: FaultKind::Offset {
+                bias_n: 10.0,
+                amp_n: 0.0,
+                omega_rad_s: 0.0,
+                phase_rad: 0.0,
+            },
         }]);
         let cmd = Vec4::repeat(4.0);
         assert_eq!(s.apply(2.0, &cmd)[0], 0.0);
@@ -160,9 +182,18 @@ mod tests {
 
     #[test]
     fn partial_and_total_scale_with_command() {
-        let p = FaultEvent { motor: 2, start_s: 0.0, ramp_s: 0.0, end_s: None, kind: FaultKind::Partial { fraction: 0.3 } };
+        let p = FaultEvent {
+            motor: 2,
+            start_s: 0.0,
+            ramp_s: 0.0,
+            end_s: None,
+            kind: FaultKind::Partial { fraction: 0.3 },
+        };
         assert!((p.delta_f_n(1.0, 5.0) + 1.5).abs() < 1e-12);
-        let t = FaultEvent { kind: FaultKind::Total, ..p };
+        let t = FaultEvent {
+            kind: FaultKind::Total,
+            ..p
+        };
         assert_eq!(t.delta_f_n(1.0, 5.0), -5.0);
     }
 }

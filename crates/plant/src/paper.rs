@@ -22,7 +22,14 @@ impl PaperPlant {
     /// A plant at `initial` at time 0.
     pub fn new(model: Model, initial: State, faults: FaultSchedule) -> Self {
         let hover = Vec4::repeat(model.vehicle().hover_force_n());
-        Self { model, state: initial, time_s: 0.0, faults, force_cmd_n: hover, force_applied_n: hover }
+        Self {
+            model,
+            state: initial,
+            time_s: 0.0,
+            faults,
+            force_cmd_n: hover,
+            force_applied_n: hover,
+        }
     }
 
     /// The paper state ξ.
@@ -37,7 +44,10 @@ impl PaperPlant {
 }
 
 fn axpy(s: &State, k: &State, h: f64) -> State {
-    State { xi1: s.xi1 + k.xi1 * h, xi2: s.xi2 + k.xi2 * h }
+    State {
+        xi1: s.xi1 + k.xi1 * h,
+        xi2: s.xi2 + k.xi2 * h,
+    }
 }
 
 impl Plant for PaperPlant {

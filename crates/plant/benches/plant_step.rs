@@ -1,0 +1,66 @@
+//! One RK4 physics step (dt = 1 ms) of each plant, with the paper's three faults scheduled
+//! (so `FaultSchedule::apply` runs at every stage, as in a scenario run).
+use criterion::{Criterion, criterion_group, criterion_main};
+use dobc::kinematics::rigid_state;
+use dobc::{Model, State, Vec4, Vehicle};
+use nalgebra::Vector3;
+use plant::{FaultEvent, FaultKind, FaultSchedule, PaperPlant, Plant, RigidBody, RigidBodyOptions};
+use std::hint::black_box;
+
+fn paper_faults() -> FaultSchedule {
+    let off = |motor, start_s, bias_n, amp_n, omega_rad_s| FaultEvent {
+        motor,
+        start_s,
+        ramp_s: 1.0,
+        end_s: None,
+        kind: FaultKind::Offset {
+            bias_n,
+            amp_n,
+            omega_rad_s,
+            phase_rad: 0.0,
+        },
+    };
+    FaultSchedule::new(vec![
+        off(0, 8.0, 1.0, 0.5, 2.0),
+        off(1, 12.0, 1.4715, 0.0, 0.0),
+        off(2, 16.0, 1.962, 0.0, 0.0),
+    ])
+}
+
+fn bench_step(c: &mut Criterion) {
+    let dt_s = 1e-3;
+    let initial = State::new(
+        Vec4::new(0.05, -0.02, 0.01, 4.9),
+        Vec4::new(0.01, 0.02, -0.01, 0.1),
+    );
+    let cmd = Vec4::new(4.8, 5.0, 4.9, 4.95);
+
+    let mut paper = PaperPlant::new(Model::paper(), initial, paper_faults());
+    c.bench_function("PaperPlant RK4 step", |b| {
+        b.iter(|| paper.step(black_box(dt_s), black_box(&cmd)))
+    });
+
+    let rigid0 = rigid_state(&initial, [0.0, 0.0], [0.0, 0.0]);
+    let options = RigidBodyOptions {
+        ground_contact: false,
+        ..RigidBodyOptions::default()
+    };
+    let mut rigid = RigidBody::new(Vehicle::paper(), rigid0, paper_faults(), options);
+    c.bench_function("RigidBody RK4 step", |b| {
+        b.iter(|| rigid.step(black_box(dt_s), black_box(&cmd)))
+    });
+
+    let options = RigidBodyOptions {
+        motor_time_constant_s: 0.02,
+        ground_contact: true,
+        wind_ned_m_s: Vector3::new(2.0, -1.0, 0.0),
+        linear_drag_n_s_m: 0.3,
+    };
+    let mut rigid = RigidBody::new(Vehicle::paper(), rigid0, paper_faults(), options);
+    c.bench_function("RigidBody RK4 step (lag, drag, wind, ground)", |b| {
+        b.iter(|| rigid.step(black_box(dt_s), black_box(&cmd)))
+    });
+}
+
+criterion_group!(benches, bench_step);
+criterion_main!(benches);
