@@ -1,6 +1,9 @@
-//! One RK4 physics step (dt = 1 ms) of each plant, with the paper's three faults scheduled
-//! (so `FaultSchedule::apply` runs at every stage, as in a scenario run).
-use criterion::{Criterion, criterion_group, criterion_main};
+//! One RK4 physics step (dt = 1 ms) of each plant, with the paper's three fault kinds active
+//! and mid-ramp (so `FaultSchedule::apply` does its full work at every stage). Every measured
+//! step starts from the same airborne, slightly tilted state (a fresh clone per iteration,
+//! cloned outside the timing), so the numbers do not depend on where millions of open-loop
+//! steps would have taken the vehicle.
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use dobc::kinematics::rigid_state;
 use dobc::{Model, State, Vec4, Vehicle};
 use nalgebra::Vector3;
@@ -56,9 +59,17 @@ fn bench_step(c: &mut Criterion) {
         wind_ned_m_s: Vector3::new(2.0, -1.0, 0.0),
         linear_drag_n_s_m: 0.3,
     };
-    let mut rigid = RigidBody::new(Vehicle::paper(), rigid0, paper_faults(), options);
+    let rigid = RigidBody::new(Vehicle::paper(), rigid0, paper_faults(), options);
+    assert!(
+        !rigid.truth().on_ground,
+        "the benched state must be airborne"
+    );
     c.bench_function("RigidBody RK4 step (lag, drag, wind, ground)", |b| {
-        b.iter(|| rigid.step(black_box(dt_s), black_box(&cmd)))
+        b.iter_batched_ref(
+            || rigid.clone(),
+            |p| p.step(black_box(dt_s), black_box(&cmd)),
+            BatchSize::SmallInput,
+        )
     });
 }
 

@@ -67,7 +67,16 @@ impl FaultEvent {
                 amp_n,
                 omega_rad_s,
                 phase_rad,
-            } => bias_n + amp_n * (omega_rad_s * (t_s - self.start_s) + phase_rad).sin(),
+            } => {
+                // A constant offset (amp_n = 0, the paper's motors 2 and 3) skips the sine:
+                // the same value, a third of the cost of a step's fault evaluation.
+                let wave = if amp_n != 0.0 {
+                    amp_n * (omega_rad_s * (t_s - self.start_s) + phase_rad).sin()
+                } else {
+                    0.0
+                };
+                bias_n + wave
+            }
             FaultKind::Partial { fraction } => fraction * force_cmd_n.max(0.0),
             FaultKind::Total => force_cmd_n.max(0.0),
         };

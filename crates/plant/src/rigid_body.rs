@@ -282,11 +282,17 @@ impl RigidBody {
     /// Whether the vehicle at `s` with rotor forces `force_n` rests on the ground (see the
     /// module docs).
     fn resting(&self, s: &RigidState, force_n: &Vec4) -> bool {
+        self.resting_with(s, || *force_n)
+    }
+
+    /// [`Self::resting`] with the rotor forces computed only when the position and velocity
+    /// allow contact at all.
+    fn resting_with(&self, s: &RigidState, force_n: impl FnOnce() -> Vec4) -> bool {
         if !self.options.ground_contact || s.position_ned_m.z < 0.0 || s.velocity_ned_m_s.z < 0.0 {
             return false;
         }
         let rot = s.attitude.to_rotation_matrix().into_inner();
-        let (net_ned, _) = self.forces(&rot, &s.velocity_ned_m_s, force_n);
+        let (net_ned, _) = self.forces(&rot, &s.velocity_ned_m_s, &force_n());
         net_ned.z >= 0.0
     }
 
@@ -398,12 +404,13 @@ impl Plant for RigidBody {
         };
         // Without a resolved lag, the rotors produce the faulted command at once: the contact
         // decision uses the force at the start of the step with the new command.
-        let start_force = if lag.is_some() {
-            self.motor_force_n
-        } else {
-            self.faults.apply(t0, &cmd)
-        };
-        let held = self.resting(&self.state, &start_force);
+        let held = self.resting_with(&self.state, || {
+            if lag.is_some() {
+                self.motor_force_n
+            } else {
+                self.faults.apply(t0, &cmd)
+            }
+        });
 
         let s = &self.state;
         let mut x = X {
