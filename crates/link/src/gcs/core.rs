@@ -8,12 +8,13 @@ use super::mode::Px4Mode;
 use super::streams::{IntervalRequest, STREAMS, Scheduler, stream_of_message};
 use super::types::{Event, Origin, Request, Setpoint, Severity, Snapshot, Ticket, VehicleCommand};
 use crate::error::CommandError;
-use crate::sim::{AUTOPILOT_COMPONENT_ID, CommandOutcome, FailureCommand, GeoOrigin, SYSTEM_ID};
+use crate::sim::{AUTOPILOT_COMPONENT_ID, FailureCommand, GeoOrigin, SYSTEM_ID};
 use fcs::params::{PARAMS, ParamStore};
 use mavlink::dialects::common::{
-    AttitudeTargetTypemask, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA, MESSAGE_INTERVAL_DATA, MavCmd,
-    MavFrame, MavMessage, MavModeFlag, MavParamType, MavResult, PARAM_VALUE_DATA, PositionTargetTypemask,
-    SET_ATTITUDE_TARGET_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
+    AttitudeTargetTypemask, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA,
+    MESSAGE_INTERVAL_DATA, MavCmd, MavFrame, MavMessage, MavModeFlag, MavParamType, MavResult,
+    PARAM_VALUE_DATA, PositionTargetTypemask, SET_ATTITUDE_TARGET_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
 };
 use mavlink::{MavHeader, Message};
 use nalgebra::{Quaternion, UnitQuaternion};
@@ -113,11 +114,17 @@ struct CommandArgs {
 
 fn integer(name: &str, v: f32, range: std::ops::RangeInclusive<i64>) -> Result<i64, CommandError> {
     if !(v.is_finite() && v.fract() == 0.0) {
-        return Err(CommandError::Denied(format!("{name} = {v} is not a whole number")));
+        return Err(CommandError::Denied(format!(
+            "{name} = {v} is not a whole number"
+        )));
     }
     let i = v as i64;
     if !range.contains(&i) {
-        return Err(CommandError::Denied(format!("{name} = {i} is outside {}..={}", range.start(), range.end())));
+        return Err(CommandError::Denied(format!(
+            "{name} = {i} is outside {}..={}",
+            range.start(),
+            range.end()
+        )));
     }
     Ok(i)
 }
@@ -129,7 +136,12 @@ impl GcsCore {
         Self {
             config,
             params,
-            links: (0..links).map(|_| LinkProto { scheduler: Scheduler::new(), comm: CommFigures::default() }).collect(),
+            links: (0..links)
+                .map(|_| LinkProto {
+                    scheduler: Scheduler::new(),
+                    comm: CommFigures::default(),
+                })
+                .collect(),
             latest: Snapshot::default(),
             have_snapshot: false,
             last_refusal_text_us: [None; 2],
@@ -162,12 +174,20 @@ impl GcsCore {
     /// How often the control loop must publish snapshots [µs]: the shortest interval of any
     /// enabled stream on any link (`u64::MAX` when every stream is off).
     pub fn snapshot_period_us(&self) -> u64 {
-        self.links.iter().filter_map(|l| l.scheduler.shortest_interval_us()).min().unwrap_or(u64::MAX)
+        self.links
+            .iter()
+            .filter_map(|l| l.scheduler.shortest_interval_us())
+            .min()
+            .unwrap_or(u64::MAX)
     }
 
     /// The `HEARTBEAT` for the current state.
     pub fn heartbeat(&self) -> MavMessage {
-        encode::heartbeat_for(self.latest.armed, self.latest.mode, self.latest.system_state)
+        encode::heartbeat_for(
+            self.latest.armed,
+            self.latest.mode,
+            self.latest.system_state,
+        )
     }
 
     /// A message arrived on `link` from `peer`.
@@ -179,7 +199,8 @@ impl GcsCore {
         message: &MavMessage,
         out: &mut Vec<Output>,
     ) -> Disposition {
-        if header.system_id == u32::from(SYSTEM_ID) && header.component_id == AUTOPILOT_COMPONENT_ID {
+        if header.system_id == u32::from(SYSTEM_ID) && header.component_id == AUTOPILOT_COMPONENT_ID
+        {
             return Disposition::Ignored; // our own frame, echoed back by a router
         }
         if let Some(t) = message.target_system_id()
@@ -204,7 +225,9 @@ impl GcsCore {
             MavMessage::COMMAND_LONG(d) => {
                 let args = CommandArgs {
                     command: d.command,
-                    params: [d.param1, d.param2, d.param3, d.param4, d.param5, d.param6, d.param7],
+                    params: [
+                        d.param1, d.param2, d.param3, d.param4, d.param5, d.param6, d.param7,
+                    ],
                 };
                 self.command(origin, args, out)
             }
@@ -221,7 +244,10 @@ impl GcsCore {
                 let index = if d.param_index >= 0 {
                     Some(d.param_index as usize)
                 } else {
-                    d.param_id.to_str().ok().and_then(|n| self.params.index_of(n.trim_end_matches('\0')))
+                    d.param_id
+                        .to_str()
+                        .ok()
+                        .and_then(|n| self.params.index_of(n.trim_end_matches('\0')))
                 };
                 match index.and_then(|i| self.param_value(i)) {
                     Some(m) => {
@@ -232,12 +258,18 @@ impl GcsCore {
                     None => Disposition::Refused,
                 }
             }
-            MavMessage::PARAM_SET(d) => self.param_set(origin, d.param_id.to_str().unwrap_or(""), d.param_value, out),
+            MavMessage::PARAM_SET(d) => self.param_set(
+                origin,
+                d.param_id.to_str().unwrap_or(""),
+                d.param_value,
+                out,
+            ),
             MavMessage::SET_ATTITUDE_TARGET(d) => self.attitude_setpoint(origin, d, out),
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => self.position_setpoint(origin, d, out),
             MavMessage::TIMESYNC(d) => {
                 if d.tc1 == 0 {
-                    let now_ns = i64::try_from(self.latest.time_us.saturating_mul(1000)).unwrap_or(i64::MAX);
+                    let now_ns =
+                        i64::try_from(self.latest.time_us.saturating_mul(1000)).unwrap_or(i64::MAX);
                     out.push(Output::Send(
                         Dest::Peer { link, peer },
                         MavMessage::TIMESYNC(TIMESYNC_DATA {
@@ -273,7 +305,9 @@ impl GcsCore {
         for (i, l) in self.links.iter_mut().enumerate() {
             let comm = l.comm;
             l.scheduler.due(s.time_us, |stream| {
-                encode::telemetry(stream, s, &home, comm, |m| out.push(Output::Send(Dest::Link(i), m)));
+                encode::telemetry(stream, s, &home, comm, |m| {
+                    out.push(Output::Send(Dest::Link(i), m))
+                });
             });
         }
     }
@@ -283,7 +317,10 @@ impl GcsCore {
         match *e {
             Event::CommandAck { ticket, outcome } => out.push(Self::ack(ticket, outcome.result())),
             Event::StatusText { severity, text } => {
-                out.push(Output::Send(Dest::All, encode::statustext(severity, text.as_str())));
+                out.push(Output::Send(
+                    Dest::All,
+                    encode::statustext(severity, text.as_str()),
+                ));
             }
         }
     }
@@ -292,14 +329,20 @@ impl GcsCore {
     /// `MAV_RESULT_TEMPORARILY_REJECTED` (the sender retries); other requests are dropped.
     pub fn request_dropped(&mut self, r: &Request, out: &mut Vec<Output>) {
         if let Request::Command { ticket, .. } = r {
-            out.push(Self::ack(*ticket, MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
+            out.push(Self::ack(
+                *ticket,
+                MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+            ));
         }
     }
 
     fn ack(ticket: Ticket, result: MavResult) -> Output {
         let command = MavCmd::from_u16(ticket.command).unwrap_or(MavCmd::MAV_CMD_NAV_WAYPOINT);
         Output::Send(
-            Dest::Peer { link: ticket.origin.link, peer: ticket.origin.peer },
+            Dest::Peer {
+                link: ticket.origin.link,
+                peer: ticket.origin.peer,
+            },
             MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
                 command,
                 result,
@@ -312,8 +355,14 @@ impl GcsCore {
     }
 
     fn command(&mut self, origin: Origin, a: CommandArgs, out: &mut Vec<Output>) -> Disposition {
-        let ticket = Ticket { origin, command: a.command as u16 };
-        let to = Dest::Peer { link: origin.link, peer: origin.peer };
+        let ticket = Ticket {
+            origin,
+            command: a.command as u16,
+        };
+        let to = Dest::Peer {
+            link: origin.link,
+            peer: origin.peer,
+        };
         match self.decode_command(origin.link, a) {
             Ok(Decoded::Vehicle(command)) => {
                 out.push(Output::Request(Request::Command { ticket, command }));
@@ -331,13 +380,19 @@ impl GcsCore {
                 if let CommandError::Denied(why) = &e {
                     // Say why a well-formed command was refused; unsupported ones need no text.
                     let text = format!("{}: {why}", command_short_name(a.command));
-                    out.push(Output::Send(to, encode::statustext(Severity::Warning, &text)));
+                    out.push(Output::Send(
+                        to,
+                        encode::statustext(Severity::Warning, &text),
+                    ));
                 }
                 Disposition::Refused
             }
         }
     }
 
+    // GET_MESSAGE_INTERVAL and REQUEST_AUTOPILOT_CAPABILITIES are superseded by
+    // REQUEST_MESSAGE but still sent by QGroundControl and older MAVSDKs.
+    #[allow(deprecated)]
     fn decode_command(&mut self, link: usize, a: CommandArgs) -> Result<Decoded, CommandError> {
         let [p1, p2, p3, _p4, _p5, _p6, p7] = a.params;
         match a.command {
@@ -354,7 +409,9 @@ impl GcsCore {
                 } else if p7.is_finite() && p7 > 0.0 {
                     Some(f64::from(p7))
                 } else {
-                    return Err(CommandError::Denied(format!("param7 (altitude above home) = {p7} m")));
+                    return Err(CommandError::Denied(format!(
+                        "param7 (altitude above home) = {p7} m"
+                    )));
                 };
                 Ok(Decoded::Vehicle(VehicleCommand::Takeoff { altitude_m }))
             }
@@ -367,8 +424,14 @@ impl GcsCore {
                     ));
                 }
                 let main = integer("param2 (main mode)", p2, 0..=255)? as u8;
-                let sub = if p3.is_nan() { 0 } else { integer("param3 (sub mode)", p3, 0..=255)? as u8 };
-                Ok(Decoded::Vehicle(VehicleCommand::SetMode(Px4Mode::new(main, sub))))
+                let sub = if p3.is_nan() {
+                    0
+                } else {
+                    integer("param3 (sub mode)", p3, 0..=255)? as u8
+                };
+                Ok(Decoded::Vehicle(VehicleCommand::SetMode(Px4Mode::new(
+                    main, sub,
+                ))))
             }
             MavCmd::MAV_CMD_INJECT_FAILURE => {
                 let d = COMMAND_LONG_DATA {
@@ -384,12 +447,16 @@ impl GcsCore {
                     target_component: AUTOPILOT_COMPONENT_ID,
                     confirmation: 0,
                 };
-                Ok(Decoded::Vehicle(VehicleCommand::InjectFailure(FailureCommand::from_command_long(&d)?)))
+                Ok(Decoded::Vehicle(VehicleCommand::InjectFailure(
+                    FailureCommand::from_command_long(&d)?,
+                )))
             }
             MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
                 let id = integer("param1 (message id)", p1, 0..=i64::from(u32::MAX))? as u32;
                 let def = stream_of_message(id).ok_or_else(|| {
-                    CommandError::Denied(format!("message {id} is not a telemetry stream of this autopilot"))
+                    CommandError::Denied(format!(
+                        "message {id} is not a telemetry stream of this autopilot"
+                    ))
                 })?;
                 let request = IntervalRequest::from_param(p2)?;
                 if let Some(l) = self.links.get_mut(link) {
@@ -405,7 +472,9 @@ impl GcsCore {
                 let id = integer("param1 (message id)", p1, 0..=i64::from(u32::MAX))? as u32;
                 Ok(Decoded::Answer(self.requested_message(link, id, p2)?))
             }
-            MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => Ok(Decoded::Answer(vec![encode::autopilot_version()])),
+            MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+                Ok(Decoded::Answer(vec![encode::autopilot_version()]))
+            }
             other => Err(CommandError::Unsupported(format!("{other:?}"))),
         }
     }
@@ -413,16 +482,28 @@ impl GcsCore {
     fn message_interval(&self, link: usize, id: u32) -> MavMessage {
         let interval_us = match (id, stream_of_message(id)) {
             (0, _) => 1_000_000, // HEARTBEAT, fixed at 1 Hz (wall clock)
-            (_, Some(def)) => match self.links.get(link).and_then(|l| l.scheduler.interval_us(def.stream)) {
+            (_, Some(def)) => match self
+                .links
+                .get(link)
+                .and_then(|l| l.scheduler.interval_us(def.stream))
+            {
                 Some(us) => i32::try_from(us).unwrap_or(i32::MAX),
                 None => -1,
             },
             (_, None) => 0, // "not available"
         };
-        MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA { interval_us, message_id: u16::try_from(id).unwrap_or(0) })
+        MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
+            interval_us,
+            message_id: u16::try_from(id).unwrap_or(0),
+        })
     }
 
-    fn requested_message(&self, link: usize, id: u32, p2: f32) -> Result<Vec<MavMessage>, CommandError> {
+    fn requested_message(
+        &self,
+        link: usize,
+        id: u32,
+        p2: f32,
+    ) -> Result<Vec<MavMessage>, CommandError> {
         const HEARTBEAT: u32 = 0;
         const AUTOPILOT_VERSION: u32 = 148;
         const MESSAGE_INTERVAL: u32 = 244;
@@ -436,10 +517,14 @@ impl GcsCore {
             }
             _ => {
                 let def = stream_of_message(id).ok_or_else(|| {
-                    CommandError::Denied(format!("message {id} is not one this autopilot sends on request"))
+                    CommandError::Denied(format!(
+                        "message {id} is not one this autopilot sends on request"
+                    ))
                 })?;
                 let comm = self.links.get(link).map(|l| l.comm).unwrap_or_default();
-                encode::telemetry(def.stream, &self.latest, &self.config.home, comm, |m| v.push(m));
+                encode::telemetry(def.stream, &self.latest, &self.config.home, comm, |m| {
+                    v.push(m)
+                });
             }
         }
         Ok(v)
@@ -456,7 +541,13 @@ impl GcsCore {
         }))
     }
 
-    fn param_set(&mut self, origin: Origin, name: &str, value: f32, out: &mut Vec<Output>) -> Disposition {
+    fn param_set(
+        &mut self,
+        origin: Origin,
+        name: &str,
+        value: f32,
+        out: &mut Vec<Output>,
+    ) -> Disposition {
         let name = name.trim_end_matches('\0');
         let Some(index) = self.params.index_of(name) else {
             // MAVLink: an unknown parameter is not answered. Say so once in a while.
@@ -464,7 +555,11 @@ impl GcsCore {
             self.refusal_text(RefusalKind::Param, &text, out);
             return Disposition::Refused;
         };
-        let old = self.params.get_index(index).map(|(_, v)| v).unwrap_or(f32::NAN);
+        let old = self
+            .params
+            .get_index(index)
+            .map(|(_, v)| v)
+            .unwrap_or(f32::NAN);
         match self.check_param(index, value) {
             Ok(candidate) => {
                 let changed = old.to_bits() != value.to_bits();
@@ -475,7 +570,14 @@ impl GcsCore {
                 }
                 // PX4 tells every link about a change (other ground tools keep their copy right).
                 if let Some(m) = self.param_value(index) {
-                    out.push(Output::Send(if changed { Dest::All } else { Dest::Link(origin.link) }, m));
+                    out.push(Output::Send(
+                        if changed {
+                            Dest::All
+                        } else {
+                            Dest::Link(origin.link)
+                        },
+                        m,
+                    ));
                 }
                 Disposition::Handled
             }
@@ -485,8 +587,14 @@ impl GcsCore {
                     out.push(Output::Send(Dest::Link(origin.link), m));
                 }
                 out.push(Output::Send(
-                    Dest::Peer { link: origin.link, peer: origin.peer },
-                    encode::statustext(Severity::Warning, &format!("{name}={value} refused: {why}")),
+                    Dest::Peer {
+                        link: origin.link,
+                        peer: origin.peer,
+                    },
+                    encode::statustext(
+                        Severity::Warning,
+                        &format!("{name}={value} refused: {why}"),
+                    ),
                 ));
                 Disposition::Refused
             }
@@ -497,7 +605,9 @@ impl GcsCore {
     /// range, kind), the cross-parameter consistency, and gains valid for the loop period.
     fn check_param(&self, index: usize, value: f32) -> Result<ParamStore, String> {
         let mut candidate = self.params.clone();
-        candidate.set_index(index, value).map_err(|e| e.reason.to_string())?;
+        candidate
+            .set_index(index, value)
+            .map_err(|e| e.reason.to_string())?;
         candidate.check().map_err(|e| e.to_string())?;
         if !candidate.gains().is_valid_for(self.config.control_dt_s) {
             return Err(format!(
@@ -519,21 +629,37 @@ impl GcsCore {
         };
         if due {
             let n = self.refusals_since_text[k];
-            let text = if n > 1 { format!("{text} (+{} more)", n - 1) } else { text.to_owned() };
-            out.push(Output::Send(Dest::All, encode::statustext(Severity::Warning, &text)));
+            let text = if n > 1 {
+                format!("{text} (+{} more)", n - 1)
+            } else {
+                text.to_owned()
+            };
+            out.push(Output::Send(
+                Dest::All,
+                encode::statustext(Severity::Warning, &text),
+            ));
             self.last_refusal_text_us[k] = Some(now);
             self.refusals_since_text[k] = 0;
         }
     }
 
-    fn attitude_setpoint(&mut self, origin: Origin, d: &SET_ATTITUDE_TARGET_DATA, out: &mut Vec<Output>) -> Disposition {
+    fn attitude_setpoint(
+        &mut self,
+        origin: Origin,
+        d: &SET_ATTITUDE_TARGET_DATA,
+        out: &mut Vec<Output>,
+    ) -> Disposition {
         match decode_attitude_setpoint(d) {
             Ok(setpoint) => {
                 out.push(Output::Request(Request::Setpoint { origin, setpoint }));
                 Disposition::Handled
             }
             Err(why) => {
-                self.refusal_text(RefusalKind::Setpoint, &format!("SET_ATTITUDE_TARGET refused: {why}"), out);
+                self.refusal_text(
+                    RefusalKind::Setpoint,
+                    &format!("SET_ATTITUDE_TARGET refused: {why}"),
+                    out,
+                );
                 Disposition::Refused
             }
         }
@@ -551,7 +677,11 @@ impl GcsCore {
                 Disposition::Handled
             }
             Err(why) => {
-                self.refusal_text(RefusalKind::Setpoint, &format!("SET_POSITION_TARGET refused: {why}"), out);
+                self.refusal_text(
+                    RefusalKind::Setpoint,
+                    &format!("SET_POSITION_TARGET refused: {why}"),
+                    out,
+                );
                 Disposition::Refused
             }
         }
@@ -564,7 +694,12 @@ enum Decoded {
 }
 
 fn command_int_args(d: &COMMAND_INT_DATA) -> CommandArgs {
-    CommandArgs { command: d.command, params: [d.param1, d.param2, d.param3, d.param4, d.x as f32, d.y as f32, d.z] }
+    CommandArgs {
+        command: d.command,
+        params: [
+            d.param1, d.param2, d.param3, d.param4, d.x as f32, d.y as f32, d.z,
+        ],
+    }
 }
 
 fn command_short_name(c: MavCmd) -> String {
@@ -576,51 +711,93 @@ fn command_short_name(c: MavCmd) -> String {
 /// unit norm (within [`SETPOINT_QUATERNION_TOLERANCE`]); body rates are not used (the shaper
 /// derives the reference rates); thrust is passed on when not masked out and finite.
 pub fn decode_attitude_setpoint(d: &SET_ATTITUDE_TARGET_DATA) -> Result<Setpoint, String> {
-    if d.type_mask.contains(AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE) {
+    if d.type_mask
+        .contains(AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE)
+    {
         return Err("attitude masked out (rate-only setpoints are not supported)".into());
     }
     if let Some((i, v)) = d.q.iter().enumerate().find(|(_, v)| !v.is_finite()) {
         return Err(format!("q[{i}] = {v} is not finite"));
     }
-    let q = Quaternion::new(f64::from(d.q[0]), f64::from(d.q[1]), f64::from(d.q[2]), f64::from(d.q[3]));
+    let q = Quaternion::new(
+        f64::from(d.q[0]),
+        f64::from(d.q[1]),
+        f64::from(d.q[2]),
+        f64::from(d.q[3]),
+    );
     let norm = q.norm();
     if (norm - 1.0).abs() > SETPOINT_QUATERNION_TOLERANCE {
         return Err(format!("quaternion norm {norm:.4}, expected 1"));
     }
     let uq = UnitQuaternion::new_normalize(q);
     let (roll_rad, pitch_rad, yaw_rad) = uq.euler_angles();
-    let thrust = if d.type_mask.contains(AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE) {
+    let thrust = if d
+        .type_mask
+        .contains(AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE)
+    {
         None
     } else if d.thrust.is_finite() {
         Some(f64::from(d.thrust))
     } else {
         return Err(format!("thrust = {} is not finite", d.thrust));
     };
-    Ok(Setpoint::Attitude { roll_rad, pitch_rad, yaw_rad, q_wxyz: [uq.w, uq.i, uq.j, uq.k], thrust })
+    Ok(Setpoint::Attitude {
+        roll_rad,
+        pitch_rad,
+        yaw_rad,
+        q_wxyz: [uq.w, uq.i, uq.j, uq.k],
+        thrust,
+    })
 }
 
 /// Decodes and validates a `SET_POSITION_TARGET_LOCAL_NED` in `MAV_FRAME_LOCAL_NED`: z (as
 /// altitude h = −z), vz (as a climb rate, when z is masked out), yaw and yaw rate; every field
 /// used must be finite. x, y, vx, vy and accelerations are not controlled and are ignored.
-pub fn decode_position_setpoint(d: &SET_POSITION_TARGET_LOCAL_NED_DATA) -> Result<Setpoint, String> {
+pub fn decode_position_setpoint(
+    d: &SET_POSITION_TARGET_LOCAL_NED_DATA,
+) -> Result<Setpoint, String> {
     if d.coordinate_frame != MavFrame::MAV_FRAME_LOCAL_NED {
-        return Err(format!("frame {:?}; only MAV_FRAME_LOCAL_NED", d.coordinate_frame));
+        return Err(format!(
+            "frame {:?}; only MAV_FRAME_LOCAL_NED",
+            d.coordinate_frame
+        ));
     }
     let m = d.type_mask;
-    let used = |ignore: PositionTargetTypemask, name: &str, v: f32| -> Result<Option<f64>, String> {
-        if m.contains(ignore) {
-            Ok(None)
-        } else if v.is_finite() {
-            Ok(Some(f64::from(v)))
-        } else {
-            Err(format!("{name} = {v} is not finite"))
-        }
+    let used =
+        |ignore: PositionTargetTypemask, name: &str, v: f32| -> Result<Option<f64>, String> {
+            if m.contains(ignore) {
+                Ok(None)
+            } else if v.is_finite() {
+                Ok(Some(f64::from(v)))
+            } else {
+                Err(format!("{name} = {v} is not finite"))
+            }
+        };
+    let z = used(
+        PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Z_IGNORE,
+        "z",
+        d.z,
+    )?;
+    let vz = if z.is_none() {
+        used(
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VZ_IGNORE,
+            "vz",
+            d.vz,
+        )?
+    } else {
+        None
     };
-    let z = used(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Z_IGNORE, "z", d.z)?;
-    let vz = if z.is_none() { used(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VZ_IGNORE, "vz", d.vz)? } else { None };
-    let yaw = used(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_IGNORE, "yaw", d.yaw)?;
+    let yaw = used(
+        PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_IGNORE,
+        "yaw",
+        d.yaw,
+    )?;
     let yaw_rate = if yaw.is_none() {
-        used(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE, "yaw_rate", d.yaw_rate)?
+        used(
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+            "yaw_rate",
+            d.yaw_rate,
+        )?
     } else {
         None
     };
@@ -634,7 +811,15 @@ pub fn decode_position_setpoint(d: &SET_POSITION_TARGET_LOCAL_NED_DATA) -> Resul
 
 /// Every stream's default interval, for documentation tests: `(name, Hz or 0 = on request)`.
 pub fn default_rates_hz() -> Vec<(&'static str, f64)> {
-    STREAMS.iter().map(|d| (d.name, d.default_interval_us.map_or(0.0, |us| 1e6 / us as f64))).collect()
+    STREAMS
+        .iter()
+        .map(|d| {
+            (
+                d.name,
+                d.default_interval_us.map_or(0.0, |us| 1e6 / us as f64),
+            )
+        })
+        .collect()
 }
 
 /// The declared parameter count (MAVLink `param_count`).

@@ -8,11 +8,12 @@ use super::types::{LandedState, Severity, Snapshot, SystemState};
 use crate::sim::GeoOrigin;
 use mavlink::dialects::common::{
     ACTUATOR_OUTPUT_STATUS_DATA, ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, ATTITUDE_TARGET_DATA,
-    AUTOPILOT_VERSION_DATA, AttitudeTargetTypemask, EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA,
-    HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavFrame, MavLandedState,
-    MavMessage, MavModeFlag, MavProtocolCapability, MavSeverity, MavState, MavSysStatusSensor,
-    MavSysStatusSensorExtended, MavType, MavVtolState, NAMED_VALUE_FLOAT_DATA, POSITION_TARGET_LOCAL_NED_DATA,
-    PositionTargetTypemask, STATUSTEXT_DATA, SYS_STATUS_DATA,
+    AUTOPILOT_VERSION_DATA, AttitudeTargetTypemask, EXTENDED_SYS_STATE_DATA,
+    GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA,
+    MavAutopilot, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavProtocolCapability,
+    MavSeverity, MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MavVtolState,
+    NAMED_VALUE_FLOAT_DATA, POSITION_TARGET_LOCAL_NED_DATA, PositionTargetTypemask,
+    STATUSTEXT_DATA, SYS_STATUS_DATA,
 };
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -58,7 +59,11 @@ pub fn heartbeat_for(armed: bool, mode: Px4Mode, state: SystemState) -> MavMessa
 
 /// `HEARTBEAT` from only the armed flag and the custom mode (the sim link's announcement).
 pub fn heartbeat(armed: bool, custom_mode: u32) -> MavMessage {
-    let state = if armed { SystemState::Active } else { SystemState::Standby };
+    let state = if armed {
+        SystemState::Active
+    } else {
+        SystemState::Standby
+    };
     heartbeat_for(armed, Px4Mode::from_custom_mode(custom_mode), state)
 }
 
@@ -99,7 +104,11 @@ pub fn statustext(severity: Severity, text: &str) -> MavMessage {
 
 /// `NAMED_VALUE_FLOAT` `name` = `value` at `time_boot_ms` (autopilot clock).
 pub fn named_value_float(name: &str, value: f64, time_boot_ms: u32) -> MavMessage {
-    MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA { time_boot_ms, value: value as f32, name: name.into() })
+    MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
+        time_boot_ms,
+        value: value as f32,
+        name: name.into(),
+    })
 }
 
 /// `time_boot_ms` of an autopilot time in µs (wraps after 49 days, as the field does).
@@ -112,11 +121,19 @@ fn f(v: f64) -> f32 {
 }
 
 fn sat_i16(v: f64) -> i16 {
-    if v.is_nan() { 0 } else { v.round().clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16 }
+    if v.is_nan() {
+        0
+    } else {
+        v.round().clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16
+    }
 }
 
 fn sat_i32(v: f64) -> i32 {
-    if v.is_nan() { 0 } else { v.round().clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32 }
+    if v.is_nan() {
+        0
+    } else {
+        v.round().clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
+    }
 }
 
 /// The sensors and controllers SYS_STATUS reports as present and enabled.
@@ -168,7 +185,13 @@ pub struct CommFigures {
 
 /// The message of `stream` for snapshot `s`; `push` receives one message (four for the fault
 /// estimate).
-pub fn telemetry(stream: Stream, s: &Snapshot, home: &GeoOrigin, comm: CommFigures, mut push: impl FnMut(MavMessage)) {
+pub fn telemetry(
+    stream: Stream,
+    s: &Snapshot,
+    home: &GeoOrigin,
+    comm: CommFigures,
+    mut push: impl FnMut(MavMessage),
+) {
     let t_ms = time_boot_ms(s.time_us);
     let [roll, pitch, yaw] = s.euler_rad;
     let [p, q, r] = s.rates_frd_rad_s;
@@ -202,9 +225,14 @@ pub fn telemetry(stream: Stream, s: &Snapshot, home: &GeoOrigin, comm: CommFigur
             let [rd, pd, yd] = s.target_euler_rad;
             let qd = UnitQuaternion::from_euler_angles(rd, pd, yd);
             let [drd, dpd, dyd] = s.target_euler_rate_rad_s;
-            let body = dobc::kinematics::body_rates_from_euler(rd, pd, &Vector3::new(drd, dpd, dyd));
+            let body =
+                dobc::kinematics::body_rates_from_euler(rd, pd, &Vector3::new(drd, dpd, dyd));
             let total: f64 = s.force_cmd_n.iter().sum();
-            let thrust = if s.force_max_n > 0.0 { (total / (4.0 * s.force_max_n)).clamp(0.0, 1.0) } else { 0.0 };
+            let thrust = if s.force_max_n > 0.0 {
+                (total / (4.0 * s.force_max_n)).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             push(MavMessage::ATTITUDE_TARGET(ATTITUDE_TARGET_DATA {
                 time_boot_ms: t_ms,
                 q: [f(qd.w), f(qd.i), f(qd.j), f(qd.k)],
@@ -239,29 +267,31 @@ pub fn telemetry(stream: Stream, s: &Snapshot, home: &GeoOrigin, comm: CommFigur
                 hdg: (hdg_cdeg.round() as u32 % 36_000) as u16,
             }))
         }
-        Stream::PositionTargetLocalNed => push(MavMessage::POSITION_TARGET_LOCAL_NED(POSITION_TARGET_LOCAL_NED_DATA {
-            time_boot_ms: t_ms,
-            x: 0.0,
-            y: 0.0,
-            z: f(-s.target_altitude_m),
-            vx: 0.0,
-            vy: 0.0,
-            vz: f(-s.target_climb_rate_m_s),
-            afx: 0.0,
-            afy: 0.0,
-            afz: 0.0,
-            yaw: f(s.target_euler_rad[2]),
-            yaw_rate: f(s.target_euler_rate_rad_s[2]),
-            // The controller follows h and ψ only: x, y and accelerations are not targets.
-            type_mask: PositionTargetTypemask::POSITION_TARGET_TYPEMASK_X_IGNORE
-                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Y_IGNORE
-                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE
-                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE
-                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AX_IGNORE
-                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AY_IGNORE
-                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AZ_IGNORE,
-            coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-        })),
+        Stream::PositionTargetLocalNed => push(MavMessage::POSITION_TARGET_LOCAL_NED(
+            POSITION_TARGET_LOCAL_NED_DATA {
+                time_boot_ms: t_ms,
+                x: 0.0,
+                y: 0.0,
+                z: f(-s.target_altitude_m),
+                vx: 0.0,
+                vy: 0.0,
+                vz: f(-s.target_climb_rate_m_s),
+                afx: 0.0,
+                afy: 0.0,
+                afz: 0.0,
+                yaw: f(s.target_euler_rad[2]),
+                yaw_rate: f(s.target_euler_rate_rad_s[2]),
+                // The controller follows h and ψ only: x, y and accelerations are not targets.
+                type_mask: PositionTargetTypemask::POSITION_TARGET_TYPEMASK_X_IGNORE
+                    | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Y_IGNORE
+                    | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE
+                    | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE
+                    | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AX_IGNORE
+                    | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AY_IGNORE
+                    | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AZ_IGNORE,
+                coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+            },
+        )),
         Stream::SysStatus => push(MavMessage::SYS_STATUS(SYS_STATUS_DATA {
             onboard_control_sensors_present: sensors_present(),
             onboard_control_sensors_enabled: sensors_present(),
@@ -295,11 +325,13 @@ pub fn telemetry(stream: Stream, s: &Snapshot, home: &GeoOrigin, comm: CommFigur
             for (a, v) in actuator.iter_mut().zip(s.force_cmd_n) {
                 *a = f(v);
             }
-            push(MavMessage::ACTUATOR_OUTPUT_STATUS(ACTUATOR_OUTPUT_STATUS_DATA {
-                time_usec: s.time_us,
-                active: 0b1111,
-                actuator,
-            }))
+            push(MavMessage::ACTUATOR_OUTPUT_STATUS(
+                ACTUATOR_OUTPUT_STATUS_DATA {
+                    time_usec: s.time_us,
+                    active: 0b1111,
+                    actuator,
+                },
+            ))
         }
         Stream::FaultEstimate => {
             for (name, v) in FAULT_ESTIMATE_NAMES.iter().zip(s.df_hat_n) {
@@ -363,8 +395,16 @@ mod tests {
             ..Snapshot::default()
         };
         let mut out = Vec::new();
-        telemetry(Stream::GlobalPositionInt, &s, &home, CommFigures::default(), |m| out.push(m));
-        let MavMessage::GLOBAL_POSITION_INT(g) = &out[0] else { panic!() };
+        telemetry(
+            Stream::GlobalPositionInt,
+            &s,
+            &home,
+            CommFigures::default(),
+            |m| out.push(m),
+        );
+        let MavMessage::GLOBAL_POSITION_INT(g) = &out[0] else {
+            panic!()
+        };
         assert_eq!((g.lat, g.lon), (home.lat_e7, home.lon_e7));
         assert_eq!(g.relative_alt, 5000);
         assert_eq!(g.alt, home.alt_mm + 5000);
@@ -374,13 +414,25 @@ mod tests {
 
     #[test]
     fn fault_estimate_is_four_named_values_and_motor_fault_clears_the_health_bit() {
-        let mut s = Snapshot { df_hat_n: [0.0, -1.5, 0.0, 0.25], time_us: 12_345_678, ..Snapshot::default() };
+        let mut s = Snapshot {
+            df_hat_n: [0.0, -1.5, 0.0, 0.25],
+            time_us: 12_345_678,
+            ..Snapshot::default()
+        };
         let mut out = Vec::new();
-        telemetry(Stream::FaultEstimate, &s, &GeoOrigin::PX4_SITL_HOME, CommFigures::default(), |m| out.push(m));
+        telemetry(
+            Stream::FaultEstimate,
+            &s,
+            &GeoOrigin::PX4_SITL_HOME,
+            CommFigures::default(),
+            |m| out.push(m),
+        );
         let named: Vec<(String, f32, u32)> = out
             .iter()
             .map(|m| match m {
-                MavMessage::NAMED_VALUE_FLOAT(d) => (d.name.to_str().unwrap().to_owned(), d.value, d.time_boot_ms),
+                MavMessage::NAMED_VALUE_FLOAT(d) => {
+                    (d.name.to_str().unwrap().to_owned(), d.value, d.time_boot_ms)
+                }
                 _ => panic!(),
             })
             .collect();
@@ -394,10 +446,21 @@ mod tests {
 
     #[test]
     fn attitude_target_is_the_reference_as_a_quaternion() {
-        let s = Snapshot { target_euler_rad: [0.1, -0.05, 0.3], ..Snapshot::default() };
+        let s = Snapshot {
+            target_euler_rad: [0.1, -0.05, 0.3],
+            ..Snapshot::default()
+        };
         let mut out = Vec::new();
-        telemetry(Stream::AttitudeTarget, &s, &GeoOrigin::PX4_SITL_HOME, CommFigures::default(), |m| out.push(m));
-        let MavMessage::ATTITUDE_TARGET(t) = &out[0] else { panic!() };
+        telemetry(
+            Stream::AttitudeTarget,
+            &s,
+            &GeoOrigin::PX4_SITL_HOME,
+            CommFigures::default(),
+            |m| out.push(m),
+        );
+        let MavMessage::ATTITUDE_TARGET(t) = &out[0] else {
+            panic!()
+        };
         let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
             f64::from(t.q[0]),
             f64::from(t.q[1]),

@@ -42,17 +42,35 @@ pub const PX4_AUTO_SUB_MODE_LAND: u8 = 6;
 
 impl Px4Mode {
     /// ALTCTL (2): altitude-and-attitude hold.
-    pub const ALTCTL: Px4Mode = Px4Mode { main: PX4_MAIN_MODE_ALTCTL, sub: 0 };
+    pub const ALTCTL: Px4Mode = Px4Mode {
+        main: PX4_MAIN_MODE_ALTCTL,
+        sub: 0,
+    };
     /// OFFBOARD (6): setpoints streamed by a ground tool.
-    pub const OFFBOARD: Px4Mode = Px4Mode { main: PX4_MAIN_MODE_OFFBOARD, sub: 0 };
+    pub const OFFBOARD: Px4Mode = Px4Mode {
+        main: PX4_MAIN_MODE_OFFBOARD,
+        sub: 0,
+    };
     /// AUTO.TAKEOFF (4/2).
-    pub const AUTO_TAKEOFF: Px4Mode = Px4Mode { main: PX4_MAIN_MODE_AUTO, sub: PX4_AUTO_SUB_MODE_TAKEOFF };
+    pub const AUTO_TAKEOFF: Px4Mode = Px4Mode {
+        main: PX4_MAIN_MODE_AUTO,
+        sub: PX4_AUTO_SUB_MODE_TAKEOFF,
+    };
     /// AUTO.LOITER (4/3), MAVSDK's `hold()`.
-    pub const AUTO_LOITER: Px4Mode = Px4Mode { main: PX4_MAIN_MODE_AUTO, sub: PX4_AUTO_SUB_MODE_LOITER };
+    pub const AUTO_LOITER: Px4Mode = Px4Mode {
+        main: PX4_MAIN_MODE_AUTO,
+        sub: PX4_AUTO_SUB_MODE_LOITER,
+    };
     /// AUTO.MISSION (4/4): a scenario's trajectory.
-    pub const AUTO_MISSION: Px4Mode = Px4Mode { main: PX4_MAIN_MODE_AUTO, sub: PX4_AUTO_SUB_MODE_MISSION };
+    pub const AUTO_MISSION: Px4Mode = Px4Mode {
+        main: PX4_MAIN_MODE_AUTO,
+        sub: PX4_AUTO_SUB_MODE_MISSION,
+    };
     /// AUTO.LAND (4/6).
-    pub const AUTO_LAND: Px4Mode = Px4Mode { main: PX4_MAIN_MODE_AUTO, sub: PX4_AUTO_SUB_MODE_LAND };
+    pub const AUTO_LAND: Px4Mode = Px4Mode {
+        main: PX4_MAIN_MODE_AUTO,
+        sub: PX4_AUTO_SUB_MODE_LAND,
+    };
 
     /// A mode from its main and sub mode.
     pub const fn new(main: u8, sub: u8) -> Self {
@@ -66,7 +84,10 @@ impl Px4Mode {
 
     /// Decodes `HEARTBEAT.custom_mode` (the low 16 bits are unused in PX4's encoding).
     pub const fn from_custom_mode(custom_mode: u32) -> Self {
-        Self { main: ((custom_mode >> 16) & 0xFF) as u8, sub: ((custom_mode >> 24) & 0xFF) as u8 }
+        Self {
+            main: ((custom_mode >> 16) & 0xFF) as u8,
+            sub: ((custom_mode >> 24) & 0xFF) as u8,
+        }
     }
 
     /// PX4's name of the mode, as QGroundControl shows it (`"AUTO.LAND"`, `"OFFBOARD"`, …).
@@ -112,7 +133,13 @@ mod tests {
         assert_eq!(Px4Mode::ALTCTL.custom_mode(), 131_072);
         assert_eq!(Px4Mode::AUTO_TAKEOFF.custom_mode(), (4 << 16) | (2 << 24));
         assert_eq!(Px4Mode::AUTO_LAND.custom_mode(), 100_925_440);
-        for m in [Px4Mode::ALTCTL, Px4Mode::OFFBOARD, Px4Mode::AUTO_TAKEOFF, Px4Mode::AUTO_LAND, Px4Mode::AUTO_LOITER] {
+        for m in [
+            Px4Mode::ALTCTL,
+            Px4Mode::OFFBOARD,
+            Px4Mode::AUTO_TAKEOFF,
+            Px4Mode::AUTO_LAND,
+            Px4Mode::AUTO_LOITER,
+        ] {
             assert_eq!(Px4Mode::from_custom_mode(m.custom_mode()), m);
         }
         assert_eq!(Px4Mode::AUTO_LAND.name(), "AUTO.LAND");

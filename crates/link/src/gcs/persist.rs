@@ -18,13 +18,19 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> io::Result<()> {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    let name = path.file_name().ok_or_else(|| io::Error::other(format!("{}: not a file path", path.display())))?;
+    let name = path
+        .file_name()
+        .ok_or_else(|| io::Error::other(format!("{}: not a file path", path.display())))?;
     let mut tmp_name = std::ffi::OsString::from(".");
     tmp_name.push(name);
     tmp_name.push(format!(".tmp{}", std::process::id()));
     let tmp = dir.join(tmp_name);
     let result = (|| {
-        let mut f = OpenOptions::new().write(true).create(true).truncate(true).open(&tmp)?;
+        let mut f = OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
         drop(f);
@@ -69,18 +75,26 @@ pub enum ParamFileError {
 pub fn load_params(path: &Path) -> Result<(ParamStore, Option<LoadReport>), ParamFileError> {
     match fs::read_to_string(path) {
         Ok(text) => {
-            let (store, report) = ParamStore::from_text(&text)
-                .map_err(|source| ParamFileError::Invalid { path: path.to_path_buf(), source })?;
+            let (store, report) =
+                ParamStore::from_text(&text).map_err(|source| ParamFileError::Invalid {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
             Ok((store, Some(report)))
         }
         Err(e) if e.kind() == io::ErrorKind::NotFound => Ok((ParamStore::new(), None)),
-        Err(source) => Err(ParamFileError::Read { path: path.to_path_buf(), source }),
+        Err(source) => Err(ParamFileError::Read {
+            path: path.to_path_buf(),
+            source,
+        }),
     }
 }
 
 /// Microseconds since the Unix epoch (the `.tlog` timestamp).
 pub fn unix_time_us() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_micros() as u64)
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as u64)
 }
 
 /// A `.tlog` being written.
@@ -99,7 +113,11 @@ impl Tlog {
         {
             fs::create_dir_all(dir)?;
         }
-        Ok(Self { path: path.to_path_buf(), out: BufWriter::with_capacity(64 * 1024, File::create(path)?), records: 0 })
+        Ok(Self {
+            path: path.to_path_buf(),
+            out: BufWriter::with_capacity(64 * 1024, File::create(path)?),
+            records: 0,
+        })
     }
 
     /// Appends one frame with its timestamp.
@@ -143,7 +161,10 @@ mod tests {
         write_atomically(&path, b"one").unwrap();
         write_atomically(&path, b"two, longer").unwrap();
         assert_eq!(fs::read(&path).unwrap(), b"two, longer");
-        let names: Vec<_> = fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        let names: Vec<_> = fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
         assert_eq!(names.len(), 1, "{names:?}");
     }
 
@@ -151,7 +172,10 @@ mod tests {
     fn params_round_trip_through_the_file_and_a_torn_file_is_refused() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("p.txt");
-        assert!(load_params(&path).unwrap().1.is_none(), "missing file gives defaults");
+        assert!(
+            load_params(&path).unwrap().1.is_none(),
+            "missing file gives defaults"
+        );
         let mut p = ParamStore::new();
         p.set("DOBC_A2", 20.0).unwrap();
         write_atomically(&path, p.to_text().as_bytes()).unwrap();
@@ -160,7 +184,10 @@ mod tests {
         assert!(report.unwrap().problems.is_empty());
         let text = p.to_text();
         fs::write(&path, &text[..text.len() / 2]).unwrap();
-        assert!(matches!(load_params(&path), Err(ParamFileError::Invalid { .. })));
+        assert!(matches!(
+            load_params(&path),
+            Err(ParamFileError::Invalid { .. })
+        ));
     }
 
     #[test]

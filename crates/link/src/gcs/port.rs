@@ -82,7 +82,9 @@ impl ControlPort {
             _ => t.saturating_add(period),
         });
         if self.snapshots.try_send(snapshot).is_err() {
-            self.shared.snapshots_dropped.fetch_add(1, Ordering::Relaxed);
+            self.shared
+                .snapshots_dropped
+                .fetch_add(1, Ordering::Relaxed);
         }
     }
 
@@ -93,7 +95,10 @@ impl ControlPort {
 
     /// Sends a `STATUSTEXT` to every ground tool.
     pub fn status_text(&self, severity: Severity, text: &Text) {
-        self.event(Event::StatusText { severity, text: *text });
+        self.event(Event::StatusText {
+            severity,
+            text: *text,
+        });
     }
 
     /// [`ControlPort::status_text`] from a `&str` (truncated to 50 bytes, no allocation).

@@ -52,27 +52,72 @@ const fn hz(rate: u64) -> Option<u64> {
 /// Every stream with its default rate (documented in `docs/ground-station.md`; a test there
 /// checks the table matches).
 pub const STREAMS: [StreamDef; 11] = [
-    StreamDef { stream: Stream::Attitude, message_id: 30, name: "ATTITUDE", default_interval_us: hz(20) },
-    StreamDef { stream: Stream::AttitudeQuaternion, message_id: 31, name: "ATTITUDE_QUATERNION", default_interval_us: hz(20) },
-    StreamDef { stream: Stream::AttitudeTarget, message_id: 83, name: "ATTITUDE_TARGET", default_interval_us: hz(10) },
-    StreamDef { stream: Stream::LocalPositionNed, message_id: 32, name: "LOCAL_POSITION_NED", default_interval_us: hz(10) },
-    StreamDef { stream: Stream::GlobalPositionInt, message_id: 33, name: "GLOBAL_POSITION_INT", default_interval_us: hz(10) },
+    StreamDef {
+        stream: Stream::Attitude,
+        message_id: 30,
+        name: "ATTITUDE",
+        default_interval_us: hz(20),
+    },
+    StreamDef {
+        stream: Stream::AttitudeQuaternion,
+        message_id: 31,
+        name: "ATTITUDE_QUATERNION",
+        default_interval_us: hz(20),
+    },
+    StreamDef {
+        stream: Stream::AttitudeTarget,
+        message_id: 83,
+        name: "ATTITUDE_TARGET",
+        default_interval_us: hz(10),
+    },
+    StreamDef {
+        stream: Stream::LocalPositionNed,
+        message_id: 32,
+        name: "LOCAL_POSITION_NED",
+        default_interval_us: hz(10),
+    },
+    StreamDef {
+        stream: Stream::GlobalPositionInt,
+        message_id: 33,
+        name: "GLOBAL_POSITION_INT",
+        default_interval_us: hz(10),
+    },
     StreamDef {
         stream: Stream::PositionTargetLocalNed,
         message_id: 85,
         name: "POSITION_TARGET_LOCAL_NED",
         default_interval_us: hz(10),
     },
-    StreamDef { stream: Stream::SysStatus, message_id: 1, name: "SYS_STATUS", default_interval_us: hz(2) },
-    StreamDef { stream: Stream::ExtendedSysState, message_id: 245, name: "EXTENDED_SYS_STATE", default_interval_us: hz(2) },
+    StreamDef {
+        stream: Stream::SysStatus,
+        message_id: 1,
+        name: "SYS_STATUS",
+        default_interval_us: hz(2),
+    },
+    StreamDef {
+        stream: Stream::ExtendedSysState,
+        message_id: 245,
+        name: "EXTENDED_SYS_STATE",
+        default_interval_us: hz(2),
+    },
     StreamDef {
         stream: Stream::ActuatorOutputStatus,
         message_id: 375,
         name: "ACTUATOR_OUTPUT_STATUS",
         default_interval_us: hz(10),
     },
-    StreamDef { stream: Stream::FaultEstimate, message_id: 251, name: "NAMED_VALUE_FLOAT", default_interval_us: hz(50) },
-    StreamDef { stream: Stream::HomePosition, message_id: 242, name: "HOME_POSITION", default_interval_us: Some(2_000_000) },
+    StreamDef {
+        stream: Stream::FaultEstimate,
+        message_id: 251,
+        name: "NAMED_VALUE_FLOAT",
+        default_interval_us: hz(50),
+    },
+    StreamDef {
+        stream: Stream::HomePosition,
+        message_id: 242,
+        name: "HOME_POSITION",
+        default_interval_us: Some(2_000_000),
+    },
 ];
 
 /// Shortest interval a stream may be set to [µs] (1 kHz; a stream cannot go faster than the
@@ -103,7 +148,9 @@ impl IntervalRequest {
     /// are refused.
     pub fn from_param(interval_us: f32) -> Result<Self, CommandError> {
         if !interval_us.is_finite() {
-            return Err(CommandError::Denied(format!("interval {interval_us} µs is not finite")));
+            return Err(CommandError::Denied(format!(
+                "interval {interval_us} µs is not finite"
+            )));
         }
         if interval_us == -1.0 {
             return Ok(Self::Disable);
@@ -176,7 +223,9 @@ impl Scheduler {
     /// in table order. A clock that went backwards (a restarted plant) restarts every stream.
     pub fn due(&mut self, time_us: u64, mut f: impl FnMut(Stream)) {
         for (i, def) in STREAMS.iter().enumerate() {
-            let Some(interval) = self.interval_us[i] else { continue };
+            let Some(interval) = self.interval_us[i] else {
+                continue;
+            };
             let due = match self.next_due_us[i] {
                 None => true,
                 Some(next) => time_us >= next || next > time_us.saturating_add(interval),
@@ -219,7 +268,11 @@ mod tests {
             assert!((199..=201).contains(&n), "step {step_us} µs: {n}");
             let mut s = Scheduler::new();
             let n = count(&mut s, Stream::FaultEstimate, 0, 10_000_000, step_us);
-            let expect = if step_us <= 20_000 { 500 } else { 10_000_000 / step_us as usize };
+            let expect = if step_us <= 20_000 {
+                500
+            } else {
+                10_000_000 / step_us as usize
+            };
             assert!(n.abs_diff(expect) <= 1, "step {step_us} µs: {n}");
         }
     }
@@ -230,9 +283,15 @@ mod tests {
         s.set(Stream::Attitude, IntervalRequest::Every(10_000));
         assert_eq!(count(&mut s, Stream::Attitude, 0, 1_000_000, 1_000), 100);
         s.set(Stream::Attitude, IntervalRequest::Disable);
-        assert_eq!(count(&mut s, Stream::Attitude, 1_000_000, 2_000_000, 1_000), 0);
+        assert_eq!(
+            count(&mut s, Stream::Attitude, 1_000_000, 2_000_000, 1_000),
+            0
+        );
         s.set(Stream::Attitude, IntervalRequest::Default);
-        assert_eq!(count(&mut s, Stream::Attitude, 2_000_000, 3_000_000, 1_000), 20);
+        assert_eq!(
+            count(&mut s, Stream::Attitude, 2_000_000, 3_000_000, 1_000),
+            20
+        );
         assert_eq!(s.shortest_interval_us(), Some(20_000));
     }
 
@@ -241,16 +300,28 @@ mod tests {
         let mut s = Scheduler::new();
         assert_eq!(count(&mut s, Stream::Attitude, 0, 100_000, 1_000), 2);
         // 5 s with no snapshots, then one: one message, not 100.
-        assert_eq!(count(&mut s, Stream::Attitude, 5_100_000, 5_101_000, 1_000), 1);
+        assert_eq!(
+            count(&mut s, Stream::Attitude, 5_100_000, 5_101_000, 1_000),
+            1
+        );
         // Plant restarted: time back to 0; the stream goes on.
         assert_eq!(count(&mut s, Stream::Attitude, 0, 100_000, 1_000), 2);
     }
 
     #[test]
     fn interval_requests_are_validated() {
-        assert_eq!(IntervalRequest::from_param(-1.0).unwrap(), IntervalRequest::Disable);
-        assert_eq!(IntervalRequest::from_param(0.0).unwrap(), IntervalRequest::Default);
-        assert_eq!(IntervalRequest::from_param(100_000.0).unwrap(), IntervalRequest::Every(100_000));
+        assert_eq!(
+            IntervalRequest::from_param(-1.0).unwrap(),
+            IntervalRequest::Disable
+        );
+        assert_eq!(
+            IntervalRequest::from_param(0.0).unwrap(),
+            IntervalRequest::Default
+        );
+        assert_eq!(
+            IntervalRequest::from_param(100_000.0).unwrap(),
+            IntervalRequest::Every(100_000)
+        );
         for bad in [f32::NAN, f32::INFINITY, -2.0, 10.0, 1e12] {
             assert!(IntervalRequest::from_param(bad).is_err(), "{bad}");
         }

@@ -1,4 +1,4 @@
-//! GCS links (autopilot ⇄ ground tools): a minimal hub that the ground-station work extends.
+//! The first, minimal GCS hub (kept while the autopilot moves to [`super::Gcs`]).
 //!
 //! The hub runs the `mavlink` crate's async connections (any `udpin:`/`udpout:`/`tcpin:`/
 //! `tcpout:` string) on a current-thread tokio runtime in its own thread, so the control
@@ -11,60 +11,16 @@
 //! with the plant's `COMMAND_ACK` relayed back to the link that asked, and every other
 //! command answered `MAV_RESULT_UNSUPPORTED`.
 
+use super::encode::{FAULT_ESTIMATE_NAMES, heartbeat, named_value_float};
 use crate::endpoint::Endpoint;
 use crate::error::{CommandError, LinkError};
 use crate::sim::{AUTOPILOT_COMPONENT_ID, CommandOutcome, FailureCommand, SYSTEM_ID, command_ack};
-use mavlink::dialects::common::{
-    HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavState, MavType,
-    NAMED_VALUE_FLOAT_DATA,
-};
+use mavlink::dialects::common::{MavCmd, MavMessage};
 use mavlink::{AsyncMavConnection, MavHeader, MavlinkVersion};
 use num_traits::FromPrimitive;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::thread::JoinHandle;
-
-/// PX4's custom-mode encoding: `main << 16 | sub << 24`.
-pub fn px4_custom_mode(main_mode: u8, sub_mode: u8) -> u32 {
-    (u32::from(main_mode) << 16) | (u32::from(sub_mode) << 24)
-}
-
-/// PX4 main mode AUTO.
-pub const PX4_MAIN_MODE_AUTO: u8 = 4;
-/// PX4 AUTO sub mode MISSION: a pre-planned trajectory, which is what a scenario flight is.
-pub const PX4_AUTO_SUB_MODE_MISSION: u8 = 4;
-
-/// The autopilot's `HEARTBEAT`.
-pub fn heartbeat(armed: bool, custom_mode: u32) -> MavMessage {
-    let mut base_mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-    if armed {
-        base_mode |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
-    }
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode,
-        mavtype: MavType::MAV_TYPE_QUADROTOR,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
-        base_mode,
-        system_status: if armed {
-            MavState::MAV_STATE_ACTIVE
-        } else {
-            MavState::MAV_STATE_STANDBY
-        },
-        mavlink_version: 3,
-    })
-}
-
-/// `NAMED_VALUE_FLOAT` `name` = `value` at `time_boot_ms` (autopilot clock).
-pub fn named_value_float(name: &str, value: f64, time_boot_ms: u32) -> MavMessage {
-    MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
-        time_boot_ms,
-        value: value as f32,
-        name: name.into(),
-    })
-}
-
-/// Names of the fault-estimate telemetry, motors 1..4.
-pub const FAULT_ESTIMATE_NAMES: [&str; 4] = ["DF1", "DF2", "DF3", "DF4"];
 
 /// What the hub hands to the autopilot.
 #[derive(Debug, Clone, PartialEq)]

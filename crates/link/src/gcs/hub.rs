@@ -1,0 +1,656 @@
+//! The GCS transport: owns one UDP socket per link on a current-thread tokio runtime in its own
+//! thread, frames and logs bytes, keeps the peer table of `udpin` links, and runs
+//! [`GcsCore`] on what arrives. The control loop talks to it only through [`ControlPort`].
+//!
+//! - `udpout:HOST:PORT`: sends to HOST:PORT from an ephemeral port (bound on loopback when the
+//!   target is loopback) and accepts what comes back.
+//! - `udpin:HOST:PORT`: binds HOST:PORT; every peer that has sent a valid MAVLink frame gets
+//!   telemetry (not only the latest, as the `mavlink` crate's `udpin` would do) until it has
+//!   been silent for [`GcsConfig::peer_timeout`]; at most [`MAX_PEERS`] peers (the one heard
+//!   least recently is replaced).
+//! - `HEARTBEAT` at 1 Hz on the wall clock (a liveness signal: it keeps going when a lockstep
+//!   clock stalls), and at once when the armed state or mode changes.
+
+use super::core::{CoreConfig, Dest, Disposition, GcsCore, Output};
+use super::encode::CommFigures;
+use super::persist::{Tlog, unix_time_us, write_atomically};
+use super::port::{ControlPort, Shared};
+use super::types::{Event, Request, Snapshot};
+use crate::endpoint::{Endpoint, Scheme};
+use crate::error::LinkError;
+use crate::frame::{DropReason, Encoder, Parsed, parse_frame};
+use crate::sim::{AUTOPILOT_COMPONENT_ID, GeoOrigin, SYSTEM_ID};
+use fcs::params::ParamStore;
+use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr, UdpSocket};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// Peers kept per `udpin` link.
+pub const MAX_PEERS: usize = 16;
+/// Requests queued towards the control loop before new ones are refused.
+pub const REQUEST_QUEUE: usize = 256;
+/// Snapshots queued towards the GCS thread before new ones are dropped.
+pub const SNAPSHOT_QUEUE: usize = 64;
+/// Events (acks, texts) queued towards the GCS thread before new ones are dropped.
+pub const EVENT_QUEUE: usize = 256;
+/// Largest UDP datagram read.
+const DATAGRAM_MAX: usize = 65_536;
+
+/// Where the GCS side puts its files and what it starts from.
+#[derive(Debug, Clone)]
+pub struct GcsConfig {
+    /// The links, in `--gcs` order (`udpin:` / `udpout:`).
+    pub links: Vec<Endpoint>,
+    /// Home (the local NED origin), for `GLOBAL_POSITION_INT` and `HOME_POSITION`.
+    pub home: GeoOrigin,
+    /// Control-loop period [s] (parameter changes must keep the gains valid for it).
+    pub control_dt_s: f64,
+    /// The parameters in force at start (loaded from `params_path` by the caller).
+    pub params: ParamStore,
+    /// Where accepted parameter changes are persisted (atomically); `None`: not persisted.
+    pub params_path: Option<PathBuf>,
+    /// Directory for one `.tlog` per link; `None`: no tlogs.
+    pub tlog_dir: Option<PathBuf>,
+    /// A `udpin` peer silent this long (wall clock) stops getting telemetry.
+    pub peer_timeout: Duration,
+}
+
+impl GcsConfig {
+    /// PX4 SITL's default links: `udpout:127.0.0.1:14550` (QGroundControl, MAVProxy) and
+    /// `udpout:127.0.0.1:14540` (MAVSDK and other API clients).
+    pub fn default_links() -> Vec<Endpoint> {
+        ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540"]
+            .iter()
+            .filter_map(|u| Endpoint::parse(u).ok())
+            .collect()
+    }
+}
+
+/// Counters of one link.
+#[derive(Debug, Default)]
+pub struct LinkCounters {
+    /// Datagrams received.
+    pub datagrams_in: AtomicU64,
+    /// Valid frames received.
+    pub frames_in: AtomicU64,
+    /// Frames addressed to another system or component.
+    pub not_for_us: AtomicU64,
+    /// Bytes skipped before any frame marker.
+    pub garbage: AtomicU64,
+    /// Frame candidates with a bad checksum or an unknown message id.
+    pub bad_crc: AtomicU64,
+    /// Frames with a good checksum whose payload does not decode.
+    pub decode_errors: AtomicU64,
+    /// Frames with unsupported incompatibility flags.
+    pub unsupported_flags: AtomicU64,
+    /// Datagrams ending in an incomplete frame.
+    pub truncated: AtomicU64,
+    /// Well-formed messages whose content was refused.
+    pub refused: AtomicU64,
+    /// Frames sent (counted once per peer).
+    pub frames_out: AtomicU64,
+    /// Frames that could not be sent (socket buffer full or error).
+    pub send_errors: AtomicU64,
+    /// Peers currently in the table (`udpin`), or 1 for `udpout`.
+    pub peers: AtomicU64,
+}
+
+impl LinkCounters {
+    /// Frames dropped on receipt, whatever the reason.
+    pub fn dropped_in(&self) -> u64 {
+        self.bad_crc.load(Ordering::Relaxed)
+            + self.decode_errors.load(Ordering::Relaxed)
+            + self.unsupported_flags.load(Ordering::Relaxed)
+            + self.truncated.load(Ordering::Relaxed)
+    }
+}
+
+/// Counters of the GCS side.
+#[derive(Debug, Default)]
+pub struct GcsCounters {
+    /// Per link, in `--gcs` order.
+    pub links: Vec<LinkCounters>,
+    /// Requests refused because the control loop's queue was full.
+    pub requests_dropped: AtomicU64,
+    /// Parameter-file writes that failed.
+    pub persist_errors: AtomicU64,
+}
+
+/// The running GCS side. Dropping it (or [`Gcs::stop`]) flushes the tlogs and ends the thread.
+#[derive(Debug)]
+pub struct Gcs {
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    thread: Option<JoinHandle<()>>,
+    local_addrs: Vec<SocketAddr>,
+    tlogs: Vec<PathBuf>,
+    counters: Arc<GcsCounters>,
+}
+
+struct LinkIo {
+    socket: Arc<tokio::net::UdpSocket>,
+    encoder: Encoder,
+    peers: PeerTable,
+    tlog: Option<Tlog>,
+    buf: Vec<u8>,
+    last_dropped: u64,
+    last_frames: u64,
+}
+
+/// The peers of a link and when each was last heard (wall clock).
+#[derive(Debug, Clone)]
+pub struct PeerTable {
+    fixed: Option<SocketAddr>,
+    peers: Vec<(SocketAddr, Instant)>,
+    timeout: Duration,
+}
+
+impl PeerTable {
+    /// A `udpout` link's table: always exactly `target`.
+    pub fn fixed(target: SocketAddr) -> Self {
+        Self {
+            fixed: Some(target),
+            peers: Vec::new(),
+            timeout: Duration::MAX,
+        }
+    }
+
+    /// A `udpin` link's table: peers as they are heard, forgotten after `timeout` of silence.
+    pub fn learned(timeout: Duration) -> Self {
+        Self {
+            fixed: None,
+            peers: Vec::new(),
+            timeout,
+        }
+    }
+
+    /// `addr` sent a valid frame at `now`.
+    pub fn heard(&mut self, addr: SocketAddr, now: Instant) {
+        if self.fixed.is_some() {
+            return;
+        }
+        if let Some(p) = self.peers.iter_mut().find(|(a, _)| *a == addr) {
+            p.1 = now;
+            return;
+        }
+        if self.peers.len() >= MAX_PEERS
+            && let Some(oldest) = self
+                .peers
+                .iter()
+                .enumerate()
+                .min_by_key(|(_, (_, t))| *t)
+                .map(|(i, _)| i)
+        {
+            self.peers.swap_remove(oldest);
+        }
+        self.peers.push((addr, now));
+    }
+
+    /// Forgets peers silent for longer than the timeout.
+    pub fn expire(&mut self, now: Instant) {
+        let timeout = self.timeout;
+        self.peers
+            .retain(|(_, t)| now.saturating_duration_since(*t) <= timeout);
+    }
+
+    /// Where telemetry goes.
+    pub fn targets(&self) -> impl Iterator<Item = SocketAddr> + '_ {
+        self.fixed
+            .iter()
+            .copied()
+            .chain(self.peers.iter().map(|(a, _)| *a))
+    }
+
+    /// Number of targets.
+    pub fn len(&self) -> usize {
+        usize::from(self.fixed.is_some()) + self.peers.len()
+    }
+
+    /// True when there is nowhere to send.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+fn io_err<'a>(
+    endpoint: &'a Endpoint,
+    op: &'static str,
+) -> impl FnOnce(std::io::Error) -> LinkError + 'a {
+    move |source| LinkError::Io {
+        endpoint: endpoint.url.clone(),
+        op,
+        source,
+    }
+}
+
+fn bind_for(endpoint: &Endpoint) -> Result<UdpSocket, LinkError> {
+    let local = match endpoint.scheme {
+        Scheme::UdpIn => endpoint.addr,
+        Scheme::UdpOut => {
+            let ip = endpoint.addr.ip();
+            let any: IpAddr = match (ip.is_loopback(), ip) {
+                (true, IpAddr::V4(_)) => Ipv4Addr::LOCALHOST.into(),
+                (true, IpAddr::V6(_)) => Ipv6Addr::LOCALHOST.into(),
+                (false, IpAddr::V4(_)) => Ipv4Addr::UNSPECIFIED.into(),
+                (false, IpAddr::V6(_)) => Ipv6Addr::UNSPECIFIED.into(),
+            };
+            SocketAddr::new(any, 0)
+        }
+        Scheme::TcpIn | Scheme::TcpOut => {
+            return Err(LinkError::Io {
+                endpoint: endpoint.url.clone(),
+                op: "open",
+                source: std::io::Error::other("GCS links are UDP: use udpin: or udpout:"),
+            });
+        }
+    };
+    let s = UdpSocket::bind(local).map_err(io_err(endpoint, "bind"))?;
+    s.set_nonblocking(true)
+        .map_err(io_err(endpoint, "set_nonblocking"))?;
+    Ok(s)
+}
+
+fn tlog_name(i: usize, e: &Endpoint) -> String {
+    format!("gcs{}-{}-{}.tlog", i, e.scheme.prefix(), e.addr.port())
+}
+
+impl Gcs {
+    /// Binds every link, opens the tlogs, and starts the GCS thread. Errors name the link.
+    pub fn start(config: GcsConfig) -> Result<(Gcs, ControlPort), LinkError> {
+        let mut std_sockets = Vec::new();
+        let mut local_addrs = Vec::new();
+        for e in &config.links {
+            let s = bind_for(e)?;
+            local_addrs.push(s.local_addr().map_err(io_err(e, "local_addr"))?);
+            std_sockets.push(s);
+        }
+        let mut tlogs = Vec::new();
+        let mut tlog_files = Vec::new();
+        for (i, e) in config.links.iter().enumerate() {
+            match &config.tlog_dir {
+                Some(dir) => {
+                    let path = dir.join(tlog_name(i, e));
+                    let t = Tlog::create(&path).map_err(io_err(e, "create tlog"))?;
+                    tlogs.push(path);
+                    tlog_files.push(Some(t));
+                }
+                None => tlog_files.push(None),
+            }
+        }
+        let core = GcsCore::new(
+            CoreConfig {
+                home: config.home,
+                control_dt_s: config.control_dt_s,
+            },
+            config.params.clone(),
+            config.links.len(),
+        );
+        let shared = Arc::new(Shared::new(core.snapshot_period_us()));
+        let counters = Arc::new(GcsCounters {
+            links: config
+                .links
+                .iter()
+                .map(|_| LinkCounters::default())
+                .collect(),
+            ..Default::default()
+        });
+        let (req_tx, req_rx) = std::sync::mpsc::sync_channel::<Request>(REQUEST_QUEUE);
+        let (snap_tx, snap_rx) = tokio::sync::mpsc::channel::<Snapshot>(SNAPSHOT_QUEUE);
+        let (ev_tx, ev_rx) = tokio::sync::mpsc::channel::<Event>(EVENT_QUEUE);
+        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(|source| LinkError::Io {
+                endpoint: "gcs".into(),
+                op: "start runtime",
+                source,
+            })?;
+        let peer_timeout = config.peer_timeout;
+        let links_cfg = config.links.clone();
+        let params_path = config.params_path.clone();
+        let thread_shared = shared.clone();
+        let thread_counters = counters.clone();
+        let thread = std::thread::Builder::new()
+            .name("gcs".into())
+            .spawn(move || {
+                runtime.block_on(async move {
+                    let mut links = Vec::new();
+                    for ((endpoint, s), tlog) in
+                        links_cfg.into_iter().zip(std_sockets).zip(tlog_files)
+                    {
+                        let socket = match tokio::net::UdpSocket::from_std(s) {
+                            Ok(s) => Arc::new(s),
+                            Err(_) => continue,
+                        };
+                        let peers = match endpoint.scheme {
+                            Scheme::UdpOut => PeerTable::fixed(endpoint.addr),
+                            _ => PeerTable::learned(peer_timeout),
+                        };
+                        links.push(LinkIo {
+                            socket,
+                            encoder: Encoder::new(SYSTEM_ID, AUTOPILOT_COMPONENT_ID),
+                            peers,
+                            tlog,
+                            buf: Vec::with_capacity(512),
+                            last_dropped: 0,
+                            last_frames: 0,
+                        });
+                    }
+                    let hub = HubTask {
+                        core,
+                        links,
+                        requests: req_tx,
+                        shared: thread_shared,
+                        counters: thread_counters,
+                        params_path,
+                    };
+                    hub.run(snap_rx, ev_rx, stop_rx).await;
+                });
+            })
+            .map_err(|source| LinkError::Io {
+                endpoint: "gcs".into(),
+                op: "spawn thread",
+                source,
+            })?;
+        let port = ControlPort {
+            requests: req_rx,
+            snapshots: snap_tx,
+            events: ev_tx,
+            shared,
+            next_snapshot_us: None,
+        };
+        Ok((
+            Gcs {
+                stop: Some(stop_tx),
+                thread: Some(thread),
+                local_addrs,
+                tlogs,
+                counters,
+            },
+            port,
+        ))
+    }
+
+    /// The local address of each link's socket (a `udpin:…:0` link's chosen port).
+    pub fn local_addrs(&self) -> &[SocketAddr] {
+        &self.local_addrs
+    }
+
+    /// The `.tlog` files being written.
+    pub fn tlogs(&self) -> &[PathBuf] {
+        &self.tlogs
+    }
+
+    /// Counters of every link.
+    pub fn counters(&self) -> &GcsCounters {
+        &self.counters
+    }
+
+    /// Flushes the tlogs and stops the GCS thread.
+    pub fn stop(mut self) {
+        self.shutdown();
+    }
+
+    fn shutdown(&mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for Gcs {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+struct HubTask {
+    core: GcsCore,
+    links: Vec<LinkIo>,
+    requests: std::sync::mpsc::SyncSender<Request>,
+    shared: Arc<Shared>,
+    counters: Arc<GcsCounters>,
+    params_path: Option<PathBuf>,
+}
+
+impl HubTask {
+    async fn run(
+        mut self,
+        mut snapshots: tokio::sync::mpsc::Receiver<Snapshot>,
+        mut events: tokio::sync::mpsc::Receiver<Event>,
+        mut stop: tokio::sync::oneshot::Receiver<()>,
+    ) {
+        let (dgram_tx, mut dgrams) =
+            tokio::sync::mpsc::channel::<(usize, SocketAddr, Vec<u8>)>(1024);
+        for (i, l) in self.links.iter().enumerate() {
+            let socket = l.socket.clone();
+            let tx = dgram_tx.clone();
+            tokio::spawn(async move {
+                let mut buf = vec![0u8; DATAGRAM_MAX];
+                loop {
+                    match socket.recv_from(&mut buf).await {
+                        Ok((n, from)) => {
+                            if tx.send((i, from, buf[..n].to_vec())).await.is_err() {
+                                break;
+                            }
+                        }
+                        // ICMP errors surface here on some systems; keep listening.
+                        Err(_) => tokio::time::sleep(Duration::from_millis(10)).await,
+                    }
+                }
+            });
+        }
+        drop(dgram_tx);
+        let mut tick = tokio::time::interval(Duration::from_secs(1));
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let mut out = Vec::new();
+        loop {
+            tokio::select! {
+                biased;
+                _ = &mut stop => break,
+                Some(e) = events.recv() => self.core.on_event(&e, &mut out),
+                Some((i, from, bytes)) = dgrams.recv() => self.datagram(i, from, &bytes, &mut out),
+                Some(s) = snapshots.recv() => self.core.on_snapshot(&s, &mut out),
+                _ = tick.tick() => self.second(&mut out),
+            }
+            self.dispatch(&mut out);
+        }
+        // Send what is still queued (a last STATUSTEXT or ACK), then flush the logs.
+        while let Ok(e) = events.try_recv() {
+            self.core.on_event(&e, &mut out);
+        }
+        self.dispatch(&mut out);
+        for l in &mut self.links {
+            if let Some(t) = &mut l.tlog {
+                let _ = t.flush();
+            }
+        }
+    }
+
+    fn second(&mut self, out: &mut Vec<Output>) {
+        out.push(Output::Send(Dest::All, self.core.heartbeat()));
+        let now = Instant::now();
+        for (i, l) in self.links.iter_mut().enumerate() {
+            l.peers.expire(now);
+            let c = &self.counters.links[i];
+            c.peers.store(l.peers.len() as u64, Ordering::Relaxed);
+            // SYS_STATUS link quality over the last second.
+            let dropped = c.dropped_in();
+            let frames = c.frames_in.load(Ordering::Relaxed);
+            let d = dropped - l.last_dropped;
+            let total = d + (frames - l.last_frames);
+            let rate = if total == 0 {
+                0
+            } else {
+                (d * 10_000 / total) as u16
+            };
+            l.last_dropped = dropped;
+            l.last_frames = frames;
+            self.core.set_comm(
+                i,
+                CommFigures {
+                    drop_rate_c_percent: rate,
+                    errors: dropped.min(u64::from(u16::MAX)) as u16,
+                },
+            );
+            if let Some(t) = &mut l.tlog {
+                let _ = t.flush();
+            }
+        }
+    }
+
+    fn datagram(&mut self, i: usize, from: SocketAddr, bytes: &[u8], out: &mut Vec<Output>) {
+        let c = &self.counters.links[i];
+        c.datagrams_in.fetch_add(1, Ordering::Relaxed);
+        let mut at = 0;
+        let now_us = unix_time_us();
+        while at < bytes.len() {
+            let (used, parsed) = parse_frame(&bytes[at..]);
+            match parsed {
+                Parsed::Frame(frame) => {
+                    c.frames_in.fetch_add(1, Ordering::Relaxed);
+                    let l = &mut self.links[i];
+                    if let Some(t) = &mut l.tlog {
+                        let _ = t.record(now_us, &bytes[at..at + used]);
+                    }
+                    l.peers.heard(from, Instant::now());
+                    self.shared.heard_now();
+                    match self
+                        .core
+                        .on_message(i, from, &frame.header, &frame.message, out)
+                    {
+                        Disposition::NotForUs => {
+                            c.not_for_us.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Disposition::Refused => {
+                            c.refused.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Disposition::Handled | Disposition::Ignored => {}
+                    }
+                }
+                Parsed::Dropped(reason) => {
+                    let counter = match reason {
+                        DropReason::Garbage => &c.garbage,
+                        DropReason::BadCrc => &c.bad_crc,
+                        DropReason::UnsupportedFlags => &c.unsupported_flags,
+                        DropReason::Decode => &c.decode_errors,
+                    };
+                    counter.fetch_add(1, Ordering::Relaxed);
+                }
+                Parsed::Incomplete => {
+                    // A datagram carries whole frames: what is left is a truncated frame.
+                    c.truncated.fetch_add(1, Ordering::Relaxed);
+                    break;
+                }
+            }
+            at += used.max(1);
+        }
+        self.shared
+            .period_us
+            .store(self.core.snapshot_period_us(), Ordering::Relaxed);
+    }
+
+    fn dispatch(&mut self, out: &mut Vec<Output>) {
+        // Handling an output can produce more (a refused request is answered).
+        while !out.is_empty() {
+            let batch = std::mem::take(out);
+            for o in batch {
+                match o {
+                    Output::Send(dest, message) => self.send(dest, &message),
+                    Output::Request(r) => {
+                        if self.requests.try_send(r).is_err() {
+                            self.counters
+                                .requests_dropped
+                                .fetch_add(1, Ordering::Relaxed);
+                            self.core.request_dropped(&r, out);
+                        }
+                    }
+                    Output::PersistParams(text) => {
+                        if let Some(path) = &self.params_path
+                            && let Err(e) = write_atomically(path, text.as_bytes())
+                        {
+                            self.counters.persist_errors.fetch_add(1, Ordering::Relaxed);
+                            let msg = format!("params not saved: {e}");
+                            self.send(
+                                Dest::All,
+                                &super::encode::statustext(super::types::Severity::Error, &msg),
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn send(&mut self, dest: Dest, message: &mavlink::dialects::common::MavMessage) {
+        let now_us = unix_time_us();
+        for (i, l) in self.links.iter_mut().enumerate() {
+            let single = match dest {
+                Dest::All => None,
+                Dest::Link(k) if k == i => None,
+                Dest::Peer { link, peer } if link == i => Some(peer),
+                _ => continue,
+            };
+            if single.is_none() && l.peers.is_empty() {
+                continue;
+            }
+            l.buf.clear();
+            l.encoder.encode(message, &mut l.buf);
+            if let Some(t) = &mut l.tlog {
+                let _ = t.record(now_us, &l.buf);
+            }
+            let c = &self.counters.links[i];
+            let send_to = |to: SocketAddr| match l.socket.try_send_to(&l.buf, to) {
+                Ok(_) => {
+                    c.frames_out.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(_) => {
+                    c.send_errors.fetch_add(1, Ordering::Relaxed);
+                }
+            };
+            match single {
+                Some(peer) => send_to(peer),
+                None => {
+                    for to in l.peers.targets() {
+                        send_to(to);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn peer_table_keeps_every_speaker_expires_silent_ones_and_is_bounded() {
+        let t0 = Instant::now();
+        let mut p = PeerTable::learned(Duration::from_secs(10));
+        let a: SocketAddr = "127.0.0.1:1000".parse().unwrap();
+        let b: SocketAddr = "127.0.0.1:1001".parse().unwrap();
+        p.heard(a, t0);
+        p.heard(b, t0 + Duration::from_secs(5));
+        p.heard(a, t0 + Duration::from_secs(1));
+        assert_eq!(p.targets().collect::<Vec<_>>(), vec![a, b]);
+        p.expire(t0 + Duration::from_secs(12));
+        assert_eq!(p.targets().collect::<Vec<_>>(), vec![b]);
+        for k in 0..100u16 {
+            p.heard(
+                SocketAddr::from(([127, 0, 0, 1], 2000 + k)),
+                t0 + Duration::from_secs(6),
+            );
+        }
+        assert_eq!(p.len(), MAX_PEERS);
+        let mut f = PeerTable::fixed(a);
+        f.heard(b, t0);
+        assert_eq!(f.targets().collect::<Vec<_>>(), vec![a]);
+    }
+}

@@ -1,0 +1,961 @@
+//! Protocol tests without sockets ([`GcsCore`]), then a loopback test of the hub.
+
+use super::core::{CoreConfig, Dest, Disposition, GcsCore, Output};
+use super::mode::Px4Mode;
+use super::streams::Stream;
+use super::types::{Request, Setpoint, Snapshot, VehicleCommand};
+use crate::sim::{CommandOutcome, FailureCommand, GeoOrigin, Motors};
+use fcs::params::ParamStore;
+use mavlink::MavHeader;
+use mavlink::dialects::common::*;
+use std::net::SocketAddr;
+
+const GCS: MavHeader = MavHeader {
+    system_id: 255,
+    component_id: 190,
+    sequence: 0,
+};
+
+fn peer() -> SocketAddr {
+    "127.0.0.1:14550".parse().unwrap()
+}
+
+fn core(links: usize) -> GcsCore {
+    GcsCore::new(
+        CoreConfig {
+            home: GeoOrigin::PX4_SITL_HOME,
+            control_dt_s: 0.001,
+        },
+        ParamStore::new(),
+        links,
+    )
+}
+
+fn run(c: &mut GcsCore, m: MavMessage) -> (Disposition, Vec<Output>) {
+    let mut out = Vec::new();
+    let d = c.on_message(0, peer(), &GCS, &m, &mut out);
+    (d, out)
+}
+
+fn long(command: MavCmd, p: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command,
+        target_system: 1,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+fn acks(out: &[Output]) -> Vec<(MavCmd, MavResult)> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Send(_, MavMessage::COMMAND_ACK(a)) => Some((a.command, a.result)),
+            _ => None,
+        })
+        .collect()
+}
+
+fn texts(out: &[Output]) -> Vec<String> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Send(_, MavMessage::STATUSTEXT(t)) => {
+                Some(t.text.to_str().unwrap_or("").to_owned())
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+fn requests(out: &[Output]) -> Vec<Request> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Request(r) => Some(*r),
+            _ => None,
+        })
+        .collect()
+}
+
+fn vehicle_commands(out: &[Output]) -> Vec<VehicleCommand> {
+    requests(out)
+        .into_iter()
+        .filter_map(|r| match r {
+            Request::Command { command, .. } => Some(command),
+            _ => None,
+        })
+        .collect()
+}
+
+const NAN: f32 = f32::NAN;
+
+#[test]
+fn vehicle_commands_go_to_the_control_loop_with_their_arguments() {
+    let mut c = core(1);
+    let cases: [(MavMessage, VehicleCommand); 7] = [
+        (
+            long(
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ),
+            VehicleCommand::Arm { force: false },
+        ),
+        (
+            long(
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                [0.0, 21196.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ),
+            VehicleCommand::Disarm { force: true },
+        ),
+        (
+            long(
+                MavCmd::MAV_CMD_NAV_TAKEOFF,
+                [0.0, 0.0, 0.0, NAN, NAN, NAN, 3.5],
+            ),
+            VehicleCommand::Takeoff {
+                altitude_m: Some(3.5),
+            },
+        ),
+        // MAVSDK sends NaN for PX4 (use MIS_TAKEOFF_ALT).
+        (
+            long(
+                MavCmd::MAV_CMD_NAV_TAKEOFF,
+                [0.0, 0.0, 0.0, NAN, NAN, NAN, NAN],
+            ),
+            VehicleCommand::Takeoff { altitude_m: None },
+        ),
+        (
+            long(
+                MavCmd::MAV_CMD_NAV_LAND,
+                [0.0, 0.0, 0.0, NAN, NAN, NAN, NAN],
+            ),
+            VehicleCommand::Land,
+        ),
+        // MAVSDK's offboard start(): base mode CUSTOM_MODE_ENABLED, main 6.
+        (
+            long(
+                MavCmd::MAV_CMD_DO_SET_MODE,
+                [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ),
+            VehicleCommand::SetMode(Px4Mode::OFFBOARD),
+        ),
+        (
+            long(
+                MavCmd::MAV_CMD_INJECT_FAILURE,
+                [101.0, 5.0, 2.0, 0.3, 0.0, 0.0, 0.0],
+            ),
+            VehicleCommand::InjectFailure(FailureCommand::Inject {
+                motors: Motors::One(1),
+                kind: plant::FaultKind::Partial {
+                    fraction: 0.30000001192092896,
+                },
+                ramp_s: 0.0,
+            }),
+        ),
+    ];
+    for (m, expect) in cases {
+        let (d, out) = run(&mut c, m.clone());
+        assert_eq!(d, Disposition::Handled, "{m:?}");
+        assert_eq!(vehicle_commands(&out), vec![expect], "{m:?}");
+        assert!(
+            acks(&out).is_empty(),
+            "the control loop answers, not the link: {out:?}"
+        );
+    }
+}
+
+#[test]
+fn the_control_loop_answer_goes_back_to_the_sender_as_command_ack() {
+    let mut c = core(2);
+    let mut out = Vec::new();
+    c.on_message(
+        1,
+        peer(),
+        &GCS,
+        &long(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        &mut out,
+    );
+    let Request::Command { ticket, .. } = requests(&out)[0] else {
+        panic!()
+    };
+    let mut out = Vec::new();
+    c.on_event(
+        &super::types::Event::CommandAck {
+            ticket,
+            outcome: CommandOutcome::Denied,
+        },
+        &mut out,
+    );
+    let Output::Send(Dest::Peer { link: 1, peer: p }, MavMessage::COMMAND_ACK(a)) = &out[0] else {
+        panic!("{out:?}")
+    };
+    assert_eq!(*p, peer());
+    assert_eq!(
+        (a.command, a.result),
+        (
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_DENIED
+        )
+    );
+    assert_eq!((a.target_system, a.target_component), (255, 190));
+    // A full request queue answers TEMPORARILY_REJECTED instead of leaving the sender waiting.
+    let mut out = Vec::new();
+    c.request_dropped(
+        &Request::Command {
+            ticket,
+            command: VehicleCommand::Land,
+        },
+        &mut out,
+    );
+    assert_eq!(
+        acks(&out),
+        vec![(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+        )]
+    );
+}
+
+#[test]
+fn bad_parameters_are_denied_with_a_reason_and_unknown_commands_unsupported() {
+    let mut c = core(1);
+    let denied = [
+        long(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        long(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        long(
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -2.0],
+        ),
+        long(
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, f32::INFINITY],
+        ),
+        long(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [0.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        long(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 300.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        long(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [9999.0, 1000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        long(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [30.0, NAN, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        long(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [12345.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        long(
+            MavCmd::MAV_CMD_INJECT_FAILURE,
+            [101.0, 1.0, 7.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        long(
+            MavCmd::MAV_CMD_INJECT_FAILURE,
+            [101.0, 5.0, 1.0, 1.5, 0.0, 0.0, 0.0],
+        ),
+    ];
+    for m in denied {
+        let (d, out) = run(&mut c, m.clone());
+        assert_eq!(d, Disposition::Refused, "{m:?}");
+        let a = acks(&out);
+        assert_eq!(a.len(), 1, "{m:?}");
+        assert_eq!(a[0].1, MavResult::MAV_RESULT_DENIED, "{m:?}");
+        assert_eq!(texts(&out).len(), 1, "a DENIED says why: {m:?}");
+        assert!(requests(&out).is_empty());
+    }
+    for m in [
+        long(MavCmd::MAV_CMD_DO_SET_SERVO, [1.0; 7]),
+        long(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [0.0; 7]),
+        // Failure units other than motors are not simulated.
+        long(
+            MavCmd::MAV_CMD_INJECT_FAILURE,
+            [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+    ] {
+        let (_, out) = run(&mut c, m.clone());
+        assert_eq!(acks(&out)[0].1, MavResult::MAV_RESULT_UNSUPPORTED, "{m:?}");
+    }
+}
+
+#[test]
+fn command_int_is_handled_like_command_long() {
+    let mut c = core(1);
+    let m = MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+        param1: 0.0,
+        param2: 0.0,
+        param3: 0.0,
+        param4: NAN,
+        x: 0,
+        y: 0,
+        z: 4.0,
+        command: MavCmd::MAV_CMD_NAV_TAKEOFF,
+        target_system: 1,
+        target_component: 0,
+        frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        current: 0,
+        autocontinue: 0,
+    });
+    let (_, out) = run(&mut c, m);
+    assert_eq!(
+        vehicle_commands(&out),
+        vec![VehicleCommand::Takeoff {
+            altitude_m: Some(4.0)
+        }]
+    );
+}
+
+#[test]
+fn frames_for_other_systems_or_components_are_ignored_broadcast_is_accepted() {
+    let mut c = core(1);
+    let mut m = COMMAND_LONG_DATA {
+        command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        param1: 1.0,
+        ..Default::default()
+    };
+    for (sys, comp, expect) in [
+        (2, 1, false),
+        (1, 154, false),
+        (0, 0, true),
+        (1, 0, true),
+        (1, 1, true),
+    ] {
+        m.target_system = sys;
+        m.target_component = comp;
+        let (d, out) = run(&mut c, MavMessage::COMMAND_LONG(m.clone()));
+        assert_eq!(d == Disposition::Handled, expect, "target {sys}/{comp}");
+        assert_eq!(out.is_empty(), !expect, "target {sys}/{comp}: {out:?}");
+    }
+    // Our own frames echoed back by a router are ignored.
+    let mut out = Vec::new();
+    let own = MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: 0,
+    };
+    assert_eq!(
+        c.on_message(0, peer(), &own, &MavMessage::COMMAND_LONG(m), &mut out),
+        Disposition::Ignored
+    );
+}
+
+#[test]
+fn set_message_interval_changes_only_its_link_and_request_message_answers_after_the_ack() {
+    let mut c = core(2);
+    let mut out = Vec::new();
+    // Link 1 asks for ATTITUDE at 100 Hz and turns DF off.
+    for (id, us) in [(30.0, 10_000.0), (251.0, -1.0)] {
+        c.on_message(
+            1,
+            peer(),
+            &GCS,
+            &long(
+                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                [id, us, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ),
+            &mut out,
+        );
+    }
+    assert_eq!(
+        acks(&out),
+        vec![
+            (
+                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                MavResult::MAV_RESULT_ACCEPTED
+            );
+            2
+        ]
+    );
+    assert_eq!(
+        c.scheduler(1).unwrap().interval_us(Stream::Attitude),
+        Some(10_000)
+    );
+    assert_eq!(
+        c.scheduler(1).unwrap().interval_us(Stream::FaultEstimate),
+        None
+    );
+    assert_eq!(
+        c.scheduler(0).unwrap().interval_us(Stream::Attitude),
+        Some(50_000)
+    );
+    assert_eq!(c.snapshot_period_us(), 10_000);
+
+    // One second of snapshots at 1 kHz: count per link.
+    let mut counts = [[0usize; 2]; 2];
+    for k in 0..1000u64 {
+        let mut out = Vec::new();
+        c.on_snapshot(
+            &Snapshot {
+                time_us: k * 1000,
+                ..Snapshot::default()
+            },
+            &mut out,
+        );
+        for o in out {
+            if let Output::Send(Dest::Link(l), m) = o {
+                match m {
+                    MavMessage::ATTITUDE(_) => counts[l][0] += 1,
+                    MavMessage::NAMED_VALUE_FLOAT(_) => counts[l][1] += 1,
+                    _ => {}
+                }
+            }
+        }
+    }
+    assert_eq!(
+        counts[0],
+        [20, 200],
+        "link 0 at defaults: ATTITUDE 20 Hz, DF1..4 50 Hz"
+    );
+    assert_eq!(counts[1], [100, 0], "link 1 as asked");
+
+    let (_, out) = run(
+        &mut c,
+        long(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+    );
+    assert!(matches!(
+        out[0],
+        Output::Send(_, MavMessage::COMMAND_ACK(_))
+    ));
+    let Output::Send(_, MavMessage::AUTOPILOT_VERSION(v)) = &out[1] else {
+        panic!("{out:?}")
+    };
+    assert!(
+        v.capabilities
+            .contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2)
+    );
+    assert!(
+        v.capabilities
+            .contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
+    );
+    let (_, out) = run(
+        &mut c,
+        long(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+    );
+    let Output::Send(_, MavMessage::HOME_POSITION(h)) = &out[1] else {
+        panic!("{out:?}")
+    };
+    assert_eq!((h.latitude, h.longitude), (473_977_420, 85_455_940));
+}
+
+#[test]
+fn heartbeat_follows_the_snapshot_and_is_sent_at_once_on_a_change() {
+    let mut c = core(1);
+    let mut out = Vec::new();
+    let s = Snapshot {
+        time_us: 1,
+        ..Snapshot::default()
+    };
+    c.on_snapshot(&s, &mut out);
+    out.clear();
+    c.on_snapshot(&Snapshot { time_us: 2, ..s }, &mut out);
+    assert!(
+        !out.iter()
+            .any(|o| matches!(o, Output::Send(Dest::All, MavMessage::HEARTBEAT(_))))
+    );
+    let armed = Snapshot {
+        time_us: 3,
+        armed: true,
+        mode: Px4Mode::AUTO_TAKEOFF,
+        ..s
+    };
+    c.on_snapshot(&armed, &mut out);
+    let hb = out
+        .iter()
+        .find_map(|o| match o {
+            Output::Send(Dest::All, MavMessage::HEARTBEAT(h)) => Some(h.clone()),
+            _ => None,
+        })
+        .expect("a heartbeat on arming");
+    assert!(
+        hb.base_mode
+            .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED)
+    );
+    assert!(
+        hb.base_mode
+            .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+    );
+    assert_eq!(hb.custom_mode, Px4Mode::AUTO_TAKEOFF.custom_mode());
+    assert_eq!(
+        (hb.mavtype, hb.autopilot),
+        (
+            MavType::MAV_TYPE_QUADROTOR,
+            MavAutopilot::MAV_AUTOPILOT_GENERIC
+        )
+    );
+}
+
+fn param_set(name: &str, value: f32) -> MavMessage {
+    MavMessage::PARAM_SET(PARAM_SET_DATA {
+        param_value: value,
+        target_system: 1,
+        target_component: 1,
+        param_id: name.into(),
+        param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+    })
+}
+
+fn param_values(out: &[Output]) -> Vec<(String, f32, u16, u16)> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Send(_, MavMessage::PARAM_VALUE(p)) => Some((
+                p.param_id.to_str().unwrap().to_owned(),
+                p.param_value,
+                p.param_index,
+                p.param_count,
+            )),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn param_list_and_read_answer_every_declared_parameter() {
+    let mut c = core(1);
+    let n = fcs::params::PARAMS.len();
+    let (_, out) = run(
+        &mut c,
+        MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+        }),
+    );
+    let v = param_values(&out);
+    assert_eq!(v.len(), n);
+    for (i, (name, value, index, count)) in v.iter().enumerate() {
+        assert_eq!((usize::from(*index), usize::from(*count)), (i, n));
+        assert_eq!(Some(*value), ParamStore::new().get(name));
+    }
+    assert!(v.iter().any(|p| p.0 == "DOBC_EN" && p.1 == 1.0));
+    let by_name = MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+        param_index: -1,
+        target_system: 1,
+        target_component: 1,
+        param_id: "CTL_K1_Y".into(),
+    });
+    assert_eq!(param_values(&run(&mut c, by_name).1)[0].1, 0.1);
+    let by_index = MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+        param_index: 0,
+        target_system: 1,
+        target_component: 1,
+        param_id: "".into(),
+    });
+    assert_eq!(
+        param_values(&run(&mut c, by_index).1)[0].0,
+        fcs::params::PARAMS[0].name
+    );
+    let unknown = MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+        param_index: -1,
+        target_system: 1,
+        target_component: 1,
+        param_id: "NO_SUCH".into(),
+    });
+    assert!(
+        run(&mut c, unknown).1.is_empty(),
+        "MAVLink: unknown parameters are not answered"
+    );
+}
+
+#[test]
+fn param_set_applies_persists_and_tells_everyone_and_refusals_send_the_old_value() {
+    let mut c = core(2);
+    let (d, out) = run(&mut c, param_set("DOBC_A2", 25.0));
+    assert_eq!(d, Disposition::Handled);
+    let i = fcs::params::index_of("DOBC_A2").unwrap();
+    assert_eq!(
+        requests(&out),
+        vec![Request::Param {
+            index: i,
+            value: 25.0
+        }]
+    );
+    let text = out
+        .iter()
+        .find_map(|o| match o {
+            Output::PersistParams(t) => Some(t.clone()),
+            _ => None,
+        })
+        .expect("persisted");
+    assert_eq!(
+        ParamStore::from_text(&text).unwrap().0.get("DOBC_A2"),
+        Some(25.0)
+    );
+    assert!(out.iter().any(|o| matches!(o, Output::Send(Dest::All, MavMessage::PARAM_VALUE(p)) if p.param_value == 25.0)));
+    assert_eq!(c.params().get("DOBC_A2"), Some(25.0));
+
+    // Refusals: out of range, not finite, not an option, inconsistent with another
+    // parameter, and an observer gain the 1 kHz loop cannot run (a·dt > 1 at dt = 1 ms means
+    // a > 1000, above the declared max; use a slower loop below).
+    for (name, v) in [
+        ("DOBC_A2", 1e6),
+        ("DOBC_A2", f32::NAN),
+        ("DOBC_EN", 0.5),
+        ("FS_TILT_MAX", 0.2),
+    ] {
+        let (d, out) = run(&mut c, param_set(name, v));
+        assert_eq!(d, Disposition::Refused, "{name}={v}");
+        assert!(requests(&out).is_empty(), "{name}={v}");
+        let pv = param_values(&out);
+        assert_eq!(pv.len(), 1);
+        assert_eq!(
+            Some(pv[0].1),
+            c.params().get(name),
+            "old value sent back: {name}={v}"
+        );
+        assert!(texts(&out)[0].contains(name), "{:?}", texts(&out));
+    }
+    assert_eq!(c.params().get("DOBC_A2"), Some(25.0));
+
+    let mut slow = GcsCore::new(
+        CoreConfig {
+            home: GeoOrigin::PX4_SITL_HOME,
+            control_dt_s: 0.01,
+        },
+        ParamStore::new(),
+        1,
+    );
+    let (d, out) = run(&mut slow, param_set("DOBC_A1", 150.0));
+    assert_eq!(d, Disposition::Refused, "a·dt = 1.5 > 1");
+    assert_eq!(param_values(&out)[0].1, 10.0);
+}
+
+fn attitude(q: [f32; 4], mask: AttitudeTargetTypemask) -> MavMessage {
+    MavMessage::SET_ATTITUDE_TARGET(SET_ATTITUDE_TARGET_DATA {
+        time_boot_ms: 0,
+        q,
+        body_roll_rate: 0.0,
+        body_pitch_rate: 0.0,
+        body_yaw_rate: 0.0,
+        thrust: 0.5,
+        target_system: 1,
+        target_component: 1,
+        type_mask: mask,
+        thrust_body: [0.0; 3],
+    })
+}
+
+#[test]
+fn attitude_setpoints_become_euler_references_and_non_finite_ones_are_refused_with_a_text() {
+    let mut c = core(1);
+    let q = nalgebra::UnitQuaternion::from_euler_angles(0.1, -0.05, 0.2);
+    let qf = [q.w as f32, q.i as f32, q.j as f32, q.k as f32];
+    let (_, out) = run(&mut c, attitude(qf, AttitudeTargetTypemask::empty()));
+    let Request::Setpoint {
+        setpoint:
+            Setpoint::Attitude {
+                roll_rad,
+                pitch_rad,
+                yaw_rad,
+                thrust,
+                ..
+            },
+        ..
+    } = requests(&out)[0]
+    else {
+        panic!("{out:?}")
+    };
+    assert!(
+        (roll_rad - 0.1).abs() < 1e-6
+            && (pitch_rad + 0.05).abs() < 1e-6
+            && (yaw_rad - 0.2).abs() < 1e-6
+    );
+    assert_eq!(thrust, Some(0.5));
+
+    let bad = attitude([f32::NAN, 0.0, 0.0, 0.0], AttitudeTargetTypemask::empty());
+    let (d, out) = run(&mut c, bad.clone());
+    assert_eq!(d, Disposition::Refused);
+    assert!(requests(&out).is_empty());
+    assert!(
+        texts(&out)[0].starts_with("SET_ATTITUDE_TARGET refused"),
+        "{:?}",
+        texts(&out)
+    );
+    // A flood of bad setpoints is not a flood of texts: the next within 1 s is silent.
+    let (_, out) = run(&mut c, bad);
+    assert!(texts(&out).is_empty());
+    let (d, _) = run(
+        &mut c,
+        attitude([0.5, 0.0, 0.0, 0.0], AttitudeTargetTypemask::empty()),
+    );
+    assert_eq!(
+        d,
+        Disposition::Refused,
+        "a quaternion of norm 0.5 is not an attitude"
+    );
+}
+
+#[test]
+fn position_setpoints_give_altitude_and_yaw_in_local_ned_only() {
+    let mut c = core(1);
+    let mut d = SET_POSITION_TARGET_LOCAL_NED_DATA {
+        z: -3.0,
+        yaw: 0.5,
+        type_mask: PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VZ_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    };
+    let (_, out) = run(&mut c, MavMessage::SET_POSITION_TARGET_LOCAL_NED(d.clone()));
+    assert_eq!(
+        requests(&out)[0],
+        Request::Setpoint {
+            origin: super::types::Origin {
+                link: 0,
+                peer: peer(),
+                system_id: 255,
+                component_id: 190
+            },
+            setpoint: Setpoint::Position {
+                altitude_m: Some(3.0),
+                climb_rate_m_s: None,
+                yaw_rad: Some(0.5),
+                yaw_rate_rad_s: None
+            },
+        }
+    );
+    d.z = f32::INFINITY;
+    assert_eq!(
+        run(&mut c, MavMessage::SET_POSITION_TARGET_LOCAL_NED(d.clone())).0,
+        Disposition::Refused
+    );
+    d.z = -3.0;
+    d.coordinate_frame = MavFrame::MAV_FRAME_BODY_FRD;
+    assert_eq!(
+        run(&mut c, MavMessage::SET_POSITION_TARGET_LOCAL_NED(d)).0,
+        Disposition::Refused
+    );
+}
+
+#[test]
+fn timesync_requests_are_answered_on_the_autopilot_clock() {
+    let mut c = core(1);
+    let mut out = Vec::new();
+    c.on_snapshot(
+        &Snapshot {
+            time_us: 2_500_000,
+            ..Snapshot::default()
+        },
+        &mut out,
+    );
+    let (_, out) = run(
+        &mut c,
+        MavMessage::TIMESYNC(TIMESYNC_DATA {
+            tc1: 0,
+            ts1: 42,
+            target_system: 0,
+            target_component: 0,
+        }),
+    );
+    let Output::Send(Dest::Peer { .. }, MavMessage::TIMESYNC(t)) = &out[0] else {
+        panic!("{out:?}")
+    };
+    assert_eq!((t.tc1, t.ts1), (2_500_000_000, 42));
+    let (_, out) = run(
+        &mut c,
+        MavMessage::TIMESYNC(TIMESYNC_DATA {
+            tc1: 7,
+            ts1: 42,
+            target_system: 0,
+            target_component: 0,
+        }),
+    );
+    assert!(out.is_empty(), "answers to others are not answered");
+}
+
+mod loopback {
+    use super::super::hub::{Gcs, GcsConfig};
+    use super::super::types::{Request, Snapshot, VehicleCommand};
+    use crate::endpoint::Endpoint;
+    use crate::frame::{Encoder, Parsed, parse_frame};
+    use crate::sim::{CommandOutcome, GeoOrigin};
+    use fcs::params::ParamStore;
+    use mavlink::dialects::common::*;
+    use std::net::UdpSocket;
+    use std::time::{Duration, Instant};
+
+    fn recv_until(
+        s: &UdpSocket,
+        deadline: Duration,
+        mut want: impl FnMut(&MavMessage) -> bool,
+    ) -> bool {
+        let end = Instant::now() + deadline;
+        let mut buf = [0u8; 2048];
+        s.set_read_timeout(Some(Duration::from_millis(20))).unwrap();
+        while Instant::now() < end {
+            if let Ok(n) = s.recv(&mut buf) {
+                let mut at = 0;
+                while at < n {
+                    let (used, p) = parse_frame(&buf[at..n]);
+                    if let Parsed::Frame(f) = p
+                        && want(&f.message)
+                    {
+                        return true;
+                    }
+                    if used == 0 {
+                        break;
+                    }
+                    at += used;
+                }
+            }
+        }
+        false
+    }
+
+    #[test]
+    fn udpin_serves_every_peer_commands_round_trip_and_the_tlog_reads_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let params_path = dir.path().join("params.txt");
+        let (gcs, mut port) = Gcs::start(GcsConfig {
+            links: vec![Endpoint::parse("udpin:127.0.0.1:0").unwrap()],
+            home: GeoOrigin::PX4_SITL_HOME,
+            control_dt_s: 0.001,
+            params: ParamStore::new(),
+            params_path: Some(params_path.clone()),
+            tlog_dir: Some(dir.path().to_path_buf()),
+            peer_timeout: Duration::from_secs(30),
+        })
+        .unwrap();
+        let addr = gcs.local_addrs()[0];
+        let a = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let b = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut enc = Encoder::new(255, 190);
+        let mut frame = |m: &MavMessage| {
+            let mut v = Vec::new();
+            enc.encode(m, &mut v);
+            v
+        };
+        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            mavtype: MavType::MAV_TYPE_GCS,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            base_mode: MavModeFlag::empty(),
+            ..Default::default()
+        });
+        a.send_to(&frame(&hb), addr).unwrap();
+        b.send_to(&frame(&hb), addr).unwrap();
+        // The control loop: publish snapshots at 1 kHz of "autopilot time" for a while and
+        // answer the arm command.
+        let arm = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            param1: 1.0,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        });
+        std::thread::sleep(Duration::from_millis(50));
+        b.send_to(&frame(&arm), addr).unwrap();
+        b.send_to(
+            &frame(&MavMessage::PARAM_SET(PARAM_SET_DATA {
+                param_value: 0.0,
+                target_system: 1,
+                target_component: 1,
+                param_id: "DOBC_EN".into(),
+                param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+            })),
+            addr,
+        )
+        .unwrap();
+        let control = std::thread::spawn(move || {
+            let mut got = Vec::new();
+            for k in 0..400u64 {
+                while let Some(r) = port.try_recv() {
+                    if let Request::Command {
+                        ticket,
+                        command: VehicleCommand::Arm { .. },
+                    } = r
+                    {
+                        port.ack(ticket, CommandOutcome::Accepted);
+                    }
+                    got.push(r);
+                }
+                let t = k * 1000;
+                if port.snapshot_due(t) {
+                    port.publish(Snapshot {
+                        time_us: t,
+                        ..Snapshot::default()
+                    });
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            got
+        });
+        let sees_attitude = |s: &UdpSocket| {
+            recv_until(s, Duration::from_secs(3), |m| {
+                matches!(m, MavMessage::ATTITUDE(_))
+            })
+        };
+        assert!(
+            recv_until(
+                &b,
+                Duration::from_secs(3),
+                |m| matches!(m, MavMessage::COMMAND_ACK(k)
+                if k.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM && k.result == MavResult::MAV_RESULT_ACCEPTED)
+            ),
+            "the arm command is answered by the control loop"
+        );
+        assert!(sees_attitude(&a), "peer a gets telemetry");
+        assert!(sees_attitude(&b), "peer b gets telemetry too");
+        let got = control.join().unwrap();
+        assert!(got.iter().any(|r| matches!(
+            r,
+            Request::Command {
+                command: VehicleCommand::Arm { force: false },
+                ..
+            }
+        )));
+        let en = fcs::params::index_of("DOBC_EN").unwrap();
+        assert!(got.contains(&Request::Param {
+            index: en,
+            value: 0.0
+        }));
+        let tlogs = gcs.tlogs().to_vec();
+        gcs.stop();
+        let (saved, _) = super::super::persist::load_params(&params_path).unwrap();
+        assert_eq!(saved.get("DOBC_EN"), Some(0.0), "the change is persisted");
+        // The tlog: 8-byte big-endian µs timestamp then a frame, record after record, and it
+        // holds what was sent and what was received.
+        let bytes = std::fs::read(&tlogs[0]).unwrap();
+        let (mut at, mut n, mut sent_att, mut got_hb) = (0, 0, false, false);
+        let t0 = u64::from_be_bytes(bytes[0..8].try_into().unwrap());
+        assert!(t0 > 1_600_000_000_000_000, "Unix µs: {t0}");
+        while at < bytes.len() {
+            at += 8;
+            let (used, p) = parse_frame(&bytes[at..]);
+            let Parsed::Frame(f) = p else {
+                panic!("record {n} at byte {at}: {p:?}")
+            };
+            sent_att |= matches!(f.message, MavMessage::ATTITUDE(_));
+            got_hb |=
+                matches!(f.message, MavMessage::HEARTBEAT(h) if h.mavtype == MavType::MAV_TYPE_GCS);
+            at += used;
+            n += 1;
+        }
+        assert!(sent_att && got_hb && n > 20, "{n} records");
+    }
+}
