@@ -1,0 +1,990 @@
+//! Flight modes, arming, takeoff and landing, and failsafes: the state machine the autopilot
+//! runs once per control step before the controller (eqs. 25–26) consumes its reference.
+//!
+//! Modes use PX4's custom-mode encoding, `custom_mode = main << 16 | sub << 24`, so MAVSDK and
+//! QGroundControl decode them:
+//!
+//! | mode | main | sub | behaviour |
+//! |---|---|---|---|
+//! | ALTCTL | 2 | 0 | hold: level attitude, altitude and yaw held where they can stop |
+//! | OFFBOARD | 6 | 0 | follow `SET_ATTITUDE_TARGET` / `SET_POSITION_TARGET_LOCAL_NED` through the shaper |
+//! | AUTO.TAKEOFF | 4 | 2 | climb to home + the takeoff altitude, then ALTCTL |
+//! | AUTO.LOITER | 4 | 3 | as ALTCTL (what MAVSDK's `hold()` asks for) |
+//! | AUTO.MISSION | 4 | 4 | fly the scenario trajectory the autopilot supplies each step |
+//! | AUTO.LAND | 4 | 6 | level, descend at `MPC_LAND_SPEED` until touchdown, then disarm |
+//!
+//! Armed and landed state are separate from the mode (as in PX4): a disarmed vehicle has a
+//! mode too. `LandedState` uses `MAV_LANDED_STATE` values.
+//!
+//! Failsafes (each raises a `STATUSTEXT` saying why):
+//! - OFFBOARD setpoint stream silent for `COM_OF_LOSS_T` (autopilot clock) → `COM_OBL_ACT`
+//!   (hold or land);
+//! - all GCS links silent for `COM_DL_LOSS_T` (the autopilot measures the silence on the wall
+//!   clock and passes it in), in the air → `NAV_DLL_ACT` (disabled, hold or land);
+//! - measured tilt beyond `FS_TILT_MAX` or altitude above home beyond `FS_ALT_MAX`, in the air
+//!   → `FS_ENV_ACT` (warn, recover by holding level inside the envelope, or land);
+//! - sim link lost (no state for `COM_SIM_LOSS_T`, measured by the autopilot) → reported;
+//!   arming is refused until it is back.
+//!
+//! Pure: time comes in as arguments on the autopilot clock; no allocation in
+//! [`FlightControl::step`].
+
+use crate::params::{Inconsistency, Param, ParamStore};
+use crate::shaper::{Clamped, SetpointError, Shaper, ShaperLimits, align_yaw, euler_from_quaternion};
+use crate::text::{Notice, NoticeQueue, Severity, Text};
+use dobc::{Reference, State, Vec4, Vehicle};
+use std::fmt;
+
+/// A flight mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FlightMode {
+    /// PX4 ALTCTL (2): altitude-and-attitude hold.
+    AltCtl,
+    /// PX4 OFFBOARD (6): ground-station setpoints.
+    Offboard,
+    /// PX4 AUTO.TAKEOFF (4/2).
+    Takeoff,
+    /// PX4 AUTO.LOITER (4/3): hold, as ALTCTL.
+    Loiter,
+    /// PX4 AUTO.MISSION (4/4): the scenario trajectory.
+    Mission,
+    /// PX4 AUTO.LAND (4/6).
+    Land,
+}
+
+impl FlightMode {
+    /// Every mode.
+    pub const ALL: [FlightMode; 6] =
+        [FlightMode::AltCtl, FlightMode::Offboard, FlightMode::Takeoff, FlightMode::Loiter, FlightMode::Mission, FlightMode::Land];
+
+    /// PX4 (main mode, sub mode).
+    pub fn px4_main_sub(self) -> (u8, u8) {
+        match self {
+            FlightMode::AltCtl => (2, 0),
+            FlightMode::Offboard => (6, 0),
+            FlightMode::Takeoff => (4, 2),
+            FlightMode::Loiter => (4, 3),
+            FlightMode::Mission => (4, 4),
+            FlightMode::Land => (4, 6),
+        }
+    }
+
+    /// `HEARTBEAT.custom_mode`: main << 16 | sub << 24.
+    pub fn custom_mode(self) -> u32 {
+        let (main, sub) = self.px4_main_sub();
+        (u32::from(main) << 16) | (u32::from(sub) << 24)
+    }
+
+    /// The mode of a PX4 (main, sub) pair, if we have it. Main modes without sub modes
+    /// (ALTCTL, OFFBOARD) accept any sub mode.
+    pub fn from_px4(main: u8, sub: u8) -> Option<Self> {
+        match (main, sub) {
+            (2, _) => Some(FlightMode::AltCtl),
+            (6, _) => Some(FlightMode::Offboard),
+            (4, 2) => Some(FlightMode::Takeoff),
+            (4, 3) => Some(FlightMode::Loiter),
+            (4, 4) => Some(FlightMode::Mission),
+            (4, 6) => Some(FlightMode::Land),
+            _ => None,
+        }
+    }
+
+    /// The mode of a `custom_mode` value (as `MAV_CMD_DO_SET_MODE` param2/param3 or a
+    /// heartbeat carry it).
+    pub fn from_custom_mode(custom_mode: u32) -> Option<Self> {
+        Self::from_px4(((custom_mode >> 16) & 0xFF) as u8, ((custom_mode >> 24) & 0xFF) as u8)
+    }
+
+    /// PX4's name ("ALTCTL", "OFFBOARD", "AUTO.TAKEOFF", ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            FlightMode::AltCtl => "ALTCTL",
+            FlightMode::Offboard => "OFFBOARD",
+            FlightMode::Takeoff => "AUTO.TAKEOFF",
+            FlightMode::Loiter => "AUTO.LOITER",
+            FlightMode::Mission => "AUTO.MISSION",
+            FlightMode::Land => "AUTO.LAND",
+        }
+    }
+}
+
+impl fmt::Display for FlightMode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// `MAV_LANDED_STATE`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LandedState {
+    /// Unknown (0).
+    Undefined = 0,
+    /// On the ground (1).
+    OnGround = 1,
+    /// In the air (2).
+    InAir = 2,
+    /// Taking off (3).
+    Takeoff = 3,
+    /// Landing (4).
+    Landing = 4,
+}
+
+impl LandedState {
+    /// The `MAV_LANDED_STATE` value.
+    pub fn mav_landed_state(self) -> u8 {
+        self as u8
+    }
+}
+
+/// A command from a ground station (the autopilot decodes `COMMAND_LONG` into these).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Command {
+    /// `MAV_CMD_COMPONENT_ARM_DISARM` param1 = 1.
+    Arm,
+    /// `MAV_CMD_COMPONENT_ARM_DISARM` param1 = 0; `force` (param2 = 21196) disarms in the air.
+    Disarm {
+        /// Disarm even in the air.
+        force: bool,
+    },
+    /// `MAV_CMD_NAV_TAKEOFF`: climb to this altitude above home [m]; `None` (NaN or ≤ 0 on the
+    /// wire) uses `MIS_TAKEOFF_ALT`.
+    Takeoff {
+        /// Altitude above home [m].
+        alt_above_home_m: Option<f64>,
+    },
+    /// `MAV_CMD_NAV_LAND`.
+    Land,
+    /// `MAV_CMD_DO_SET_MODE` (or the `SET_MODE` message).
+    SetMode(FlightMode),
+}
+
+/// Why a command was refused (answer `MAV_RESULT_DENIED` or `TEMPORARILY_REJECTED`, and send
+/// [`Refusal::text`] as `STATUSTEXT`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Refusal {
+    /// Prearm: no state from the plant within `COM_SIM_LOSS_T`.
+    SimLinkLost,
+    /// Prearm: the measured state is not finite.
+    StateNotFinite,
+    /// Prearm: the vehicle is moving vertically (|ḣ| above `LNDMC_Z_VEL_MAX`) [m/s].
+    NotLanded {
+        /// Measured climb rate [m/s].
+        climb_rate_m_s: f64,
+    },
+    /// Prearm: tilt above `COM_ARM_TILT_MAX` [rad].
+    TiltTooLarge {
+        /// Measured tilt [rad].
+        tilt_rad: f64,
+        /// Limit [rad].
+        max_rad: f64,
+    },
+    /// Prearm: parameters inconsistent.
+    ParamsInvalid(Inconsistency),
+    /// Prearm: arming in AUTO.LAND.
+    ArmInLand,
+    /// Arming into OFFBOARD without a setpoint stream.
+    NoOffboardStream,
+    /// Arming into or switching to AUTO.MISSION without a trajectory.
+    NoMission,
+    /// Takeoff or land while disarmed.
+    NotArmed,
+    /// Disarm in the air without force.
+    InAir,
+    /// A non-finite command argument.
+    BadArgument(&'static str),
+}
+
+impl Refusal {
+    /// A short text for `STATUSTEXT` (≤ 50 bytes), e.g. "arming refused: sim link lost".
+    pub fn text(&self) -> Text {
+        match *self {
+            Refusal::SimLinkLost => Text::from_str_truncated("arming refused: sim link lost"),
+            Refusal::StateNotFinite => Text::from_str_truncated("arming refused: state not finite"),
+            Refusal::NotLanded { climb_rate_m_s } => {
+                Text::format(format_args!("arming refused: not landed ({climb_rate_m_s:.2} m/s)"))
+            }
+            Refusal::TiltTooLarge { tilt_rad, max_rad } => Text::format(format_args!(
+                "arming refused: tilt {:.0} deg > {:.0} deg",
+                tilt_rad.to_degrees(),
+                max_rad.to_degrees()
+            )),
+            Refusal::ParamsInvalid(i) => Text::format(format_args!("arming refused: {i}")),
+            Refusal::ArmInLand => Text::from_str_truncated("arming refused: mode AUTO.LAND"),
+            Refusal::NoOffboardStream => Text::from_str_truncated("refused: no offboard setpoint stream"),
+            Refusal::NoMission => Text::from_str_truncated("refused: no mission trajectory"),
+            Refusal::NotArmed => Text::from_str_truncated("refused: not armed"),
+            Refusal::InAir => Text::from_str_truncated("disarm refused: in air (use force)"),
+            Refusal::BadArgument(what) => Text::format(format_args!("refused: {what} not finite")),
+        }
+    }
+}
+
+impl fmt::Display for Refusal {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.text().as_str())
+    }
+}
+
+impl std::error::Error for Refusal {}
+
+/// A setpoint from a ground station, already converted to SI (the autopilot decodes the
+/// MAVLink messages; [`Setpoint::attitude_from_quaternion`] helps with the quaternion).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Setpoint {
+    /// `SET_ATTITUDE_TARGET`: roll, pitch [rad] and optionally yaw [rad]. Thrust is ignored
+    /// (altitude is held by the altitude loop).
+    Attitude {
+        /// φ [rad].
+        roll_rad: f64,
+        /// θ [rad].
+        pitch_rad: f64,
+        /// ψ [rad], `None` to keep the yaw target.
+        yaw_rad: Option<f64>,
+    },
+    /// `SET_POSITION_TARGET_LOCAL_NED`: altitude h = −z [m] and optionally yaw [rad]; x, y are
+    /// not controlled (the paper's vehicle has no horizontal loop).
+    Altitude {
+        /// h = −z_NED [m], `None` if the z field is masked out.
+        alt_m: Option<f64>,
+        /// ψ [rad], `None` if masked out.
+        yaw_rad: Option<f64>,
+    },
+}
+
+impl Setpoint {
+    /// An attitude setpoint from a `SET_ATTITUDE_TARGET` quaternion `[w, x, y, z]` (body FRD →
+    /// NED); `with_yaw` false keeps the yaw target (yaw masked).
+    pub fn attitude_from_quaternion(q_wxyz: [f64; 4], with_yaw: bool) -> Result<Self, SetpointError> {
+        let (roll_rad, pitch_rad, yaw) = euler_from_quaternion(q_wxyz)?;
+        Ok(Setpoint::Attitude { roll_rad, pitch_rad, yaw_rad: with_yaw.then_some(yaw) })
+    }
+
+    fn validate(&self) -> Result<(), SetpointError> {
+        let check = |v: f64, what| if v.is_finite() { Ok(()) } else { Err(SetpointError::NonFinite(what)) };
+        match *self {
+            Setpoint::Attitude { roll_rad, pitch_rad, yaw_rad } => {
+                check(roll_rad, "roll")?;
+                check(pitch_rad, "pitch")?;
+                yaw_rad.map_or(Ok(()), |y| check(y, "yaw"))
+            }
+            Setpoint::Altitude { alt_m, yaw_rad } => {
+                alt_m.map_or(Ok(()), |h| check(h, "altitude"))?;
+                yaw_rad.map_or(Ok(()), |y| check(y, "yaw"))
+            }
+        }
+    }
+}
+
+/// What happened to an accepted setpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SetpointOutcome {
+    /// It changed the targets now (OFFBOARD); otherwise it was recorded (stream liveness and
+    /// the targets to start from when OFFBOARD is entered).
+    pub applied: bool,
+    /// What was clamped into the envelope.
+    pub clamped: Clamped,
+}
+
+/// Inputs of one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Inputs {
+    /// Autopilot clock [s] (sim time in lockstep).
+    pub time_s: f64,
+    /// The measured state ξ (as received).
+    pub state: State,
+    /// Forces commanded at the previous step [N] (zero while disarmed): the land detector
+    /// looks at their sum.
+    pub force_cmd_n: Vec4,
+    /// The sim link delivered a state within `COM_SIM_LOSS_T`.
+    pub sim_link_alive: bool,
+    /// Seconds since any GCS link was last heard (wall clock, measured by the autopilot);
+    /// `None` if no ground station has ever been heard (no GCS-loss failsafe then).
+    pub gcs_silence_s: Option<f64>,
+    /// The scenario trajectory evaluated at [`FlightControl::mission_time_s`] (the caller
+    /// owns the trajectory); `None` when there is none or it has ended.
+    pub mission_reference: Option<Reference>,
+}
+
+/// Outputs of one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outputs {
+    /// The reference for the controller (C²; eqs. 25–26).
+    pub reference: Reference,
+    /// The measured state with ψ shifted by a multiple of 2π to within π of the reference's
+    /// ψ ([`align_yaw`]): pass this to `dobc::Dobc::step`.
+    pub control_state: State,
+    /// Motors may run. While false, command zero force.
+    pub armed: bool,
+    /// Current mode.
+    pub mode: FlightMode,
+    /// `MAV_LANDED_STATE`.
+    pub landed: LandedState,
+    /// Armed during this step (or the previous command): reset the observer and detector.
+    pub just_armed: bool,
+    /// Disarmed during this step.
+    pub just_disarmed: bool,
+    /// A failsafe is active (latched until the mode is changed by a command).
+    pub failsafe: Option<Failsafe>,
+}
+
+/// The failsafe that last changed the mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Failsafe {
+    /// OFFBOARD setpoint stream lost.
+    OffboardLoss,
+    /// All GCS links lost.
+    GcsLoss,
+    /// Tilt envelope exceeded.
+    Tilt,
+    /// Altitude envelope exceeded.
+    Altitude,
+}
+
+/// Longest step the shaper is advanced by at once [s]: a gap in the autopilot clock (a stall)
+/// does not make the reference jump.
+pub const MAX_STEP_S: f64 = 0.1;
+
+/// Minimum time between two "setpoint clamped" notices [s].
+const CLAMP_NOTICE_MIN_S: f64 = 1.0;
+
+/// The flight control state machine. See the module documentation.
+#[derive(Debug, Clone)]
+pub struct FlightControl {
+    weight_n: f64,
+    mode: FlightMode,
+    armed: bool,
+    in_air: bool,
+    landed: LandedState,
+    home_h_m: f64,
+    shaper: Shaper,
+    reference: Reference,
+    last_time_s: Option<f64>,
+    armed_at_s: f64,
+    just_armed: bool,
+    last_setpoint_s: Option<f64>,
+    pending_attitude: Option<(f64, f64, Option<f64>)>,
+    pending_alt: Option<f64>,
+    pending_yaw: Option<f64>,
+    takeoff_target_m: f64,
+    touchdown_since_s: Option<f64>,
+    touched_down_at_s: Option<f64>,
+    mission_start_s: f64,
+    mission_blend: Option<Reference>,
+    mission_available: bool,
+    failsafe: Option<Failsafe>,
+    envelope_latched: bool,
+    gcs_loss_latched: bool,
+    sim_lost_reported: bool,
+    clamp_notice_at_s: f64,
+    last_state: State,
+    notices: NoticeQueue,
+}
+
+impl FlightControl {
+    /// Disarmed, on the ground, in ALTCTL, at `state` (home = its altitude until arming).
+    pub fn new(vehicle: &Vehicle, state: &State) -> Self {
+        let pos = if state.is_finite() { state.xi1 } else { Vec4::zeros() };
+        let shaper = Shaper::at_rest(&pos);
+        Self {
+            weight_n: vehicle.mass_kg * vehicle.gravity_m_s2,
+            mode: FlightMode::AltCtl,
+            armed: false,
+            in_air: false,
+            landed: LandedState::OnGround,
+            home_h_m: pos[3],
+            reference: shaper.reference(),
+            shaper,
+            last_time_s: None,
+            armed_at_s: 0.0,
+            just_armed: false,
+            last_setpoint_s: None,
+            pending_attitude: None,
+            pending_alt: None,
+            pending_yaw: None,
+            takeoff_target_m: pos[3],
+            touchdown_since_s: None,
+            touched_down_at_s: None,
+            mission_start_s: 0.0,
+            mission_blend: None,
+            mission_available: false,
+            failsafe: None,
+            envelope_latched: false,
+            gcs_loss_latched: false,
+            sim_lost_reported: false,
+            clamp_notice_at_s: f64::NEG_INFINITY,
+            last_state: *state,
+            notices: NoticeQueue::new(),
+        }
+    }
+
+    /// Armed in AUTO.MISSION at `time_s` with the trajectory used as is from mission time 0
+    /// (no blend, no prearm checks): how a scenario run starts, e.g. the paper scenario in
+    /// the air at h = 0.
+    pub fn new_mission_armed(vehicle: &Vehicle, state: &State, time_s: f64) -> Self {
+        let mut fc = Self::new(vehicle, state);
+        fc.armed = true;
+        fc.just_armed = true;
+        fc.armed_at_s = time_s;
+        fc.mode = FlightMode::Mission;
+        fc.mission_start_s = time_s;
+        fc.mission_available = true;
+        fc.in_air = true;
+        fc.landed = LandedState::InAir;
+        fc
+    }
+
+    /// Current mode.
+    pub fn mode(&self) -> FlightMode {
+        self.mode
+    }
+
+    /// Motors may run.
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+
+    /// `MAV_LANDED_STATE`.
+    pub fn landed(&self) -> LandedState {
+        self.landed
+    }
+
+    /// Home altitude (the altitude at arming) [m].
+    pub fn home_h_m(&self) -> f64 {
+        self.home_h_m
+    }
+
+    /// The last reference [`FlightControl::step`] returned.
+    pub fn reference(&self) -> &Reference {
+        &self.reference
+    }
+
+    /// The shaper's current targets (φ, θ, ψ, h) [rad, rad, rad, m] (for
+    /// `POSITION_TARGET_LOCAL_NED` / `ATTITUDE_TARGET`).
+    pub fn targets(&self) -> Vec4 {
+        self.shaper.targets()
+    }
+
+    /// Time into the mission [s] at autopilot time `time_s` when in AUTO.MISSION: evaluate
+    /// the trajectory there and pass it as [`Inputs::mission_reference`].
+    pub fn mission_time_s(&self, time_s: f64) -> Option<f64> {
+        (self.mode == FlightMode::Mission).then_some(time_s - self.mission_start_s)
+    }
+
+    /// The oldest pending status text.
+    pub fn pop_notice(&mut self) -> Option<Notice> {
+        self.notices.pop()
+    }
+
+    /// Status texts dropped because nobody drained the queue.
+    pub fn notices_dropped(&self) -> u64 {
+        self.notices.dropped()
+    }
+
+    fn notice(&mut self, time_s: f64, severity: Severity, text: Text) {
+        self.notices.push(Notice { time_s, severity, text });
+    }
+
+    fn limits(&self, p: &ParamStore) -> ShaperLimits {
+        let l = ShaperLimits::from_params(p, self.home_h_m);
+        if self.mode == FlightMode::Land { l.with_descent_speed(p.f64(Param::MPC_LAND_SPEED)) } else { l }
+    }
+
+    fn now(&self) -> f64 {
+        self.last_time_s.unwrap_or(0.0)
+    }
+
+    /// The prearm checks, in order; the first failing one is returned.
+    pub fn prearm_check(&self, p: &ParamStore, state: &State, sim_link_alive: bool) -> Result<(), Refusal> {
+        if !sim_link_alive {
+            return Err(Refusal::SimLinkLost);
+        }
+        if !state.is_finite() {
+            return Err(Refusal::StateNotFinite);
+        }
+        p.check().map_err(Refusal::ParamsInvalid)?;
+        let climb = state.xi2[3];
+        if climb.abs() > p.f64(Param::LNDMC_Z_VEL_MAX) {
+            return Err(Refusal::NotLanded { climb_rate_m_s: climb });
+        }
+        let tilt = tilt_rad(state);
+        let max = p.f64(Param::COM_ARM_TILT_MAX);
+        if tilt > max {
+            return Err(Refusal::TiltTooLarge { tilt_rad: tilt, max_rad: max });
+        }
+        Ok(())
+    }
+
+    /// Handles a command at autopilot time `time_s` given the latest measured `state` and sim
+    /// link liveness. `Ok` means accepted (`MAV_RESULT_ACCEPTED`).
+    pub fn command(
+        &mut self,
+        cmd: Command,
+        time_s: f64,
+        state: &State,
+        sim_link_alive: bool,
+        p: &ParamStore,
+    ) -> Result<(), Refusal> {
+        match cmd {
+            Command::Arm => {
+                if self.armed {
+                    return Ok(());
+                }
+                self.prearm_check(p, state, sim_link_alive)?;
+                match self.mode {
+                    FlightMode::Land => return Err(Refusal::ArmInLand),
+                    FlightMode::Offboard if !self.stream_alive(time_s, p) => return Err(Refusal::NoOffboardStream),
+                    FlightMode::Mission if !self.mission_available => return Err(Refusal::NoMission),
+                    _ => {}
+                }
+                self.armed = true;
+                self.just_armed = true;
+                self.armed_at_s = time_s;
+                self.in_air = false;
+                self.landed = LandedState::OnGround;
+                self.home_h_m = state.xi1[3];
+                self.failsafe = None;
+                self.envelope_latched = false;
+                self.touchdown_since_s = None;
+                self.touched_down_at_s = None;
+                self.shaper = Shaper::at_rest(&state.xi1);
+                let lim = self.limits(p);
+                self.shaper.hold(&lim);
+                self.reference = self.shaper.reference();
+                self.notice(time_s, Severity::Info, Text::from_str_truncated("armed"));
+                let mode = self.mode;
+                self.enter_mode(mode, time_s, p);
+                Ok(())
+            }
+            Command::Disarm { force } => {
+                if !self.armed {
+                    return Ok(());
+                }
+                if self.in_air && !force {
+                    return Err(Refusal::InAir);
+                }
+                self.disarm(time_s, if force { "disarmed (forced)" } else { "disarmed" });
+                Ok(())
+            }
+            Command::Takeoff { alt_above_home_m } => {
+                if alt_above_home_m.is_some_and(|a| !a.is_finite()) {
+                    return Err(Refusal::BadArgument("takeoff altitude"));
+                }
+                if !self.armed {
+                    return Err(Refusal::NotArmed);
+                }
+                let alt = alt_above_home_m.filter(|a| *a > 0.0).unwrap_or(p.f64(Param::MIS_TAKEOFF_ALT));
+                self.takeoff_target_m = self.home_h_m + alt;
+                self.set_mode(FlightMode::Takeoff, time_s, p);
+                Ok(())
+            }
+            Command::Land => {
+                if !self.armed {
+                    return Err(Refusal::NotArmed);
+                }
+                self.set_mode(FlightMode::Land, time_s, p);
+                Ok(())
+            }
+            Command::SetMode(mode) => {
+                match mode {
+                    FlightMode::Offboard if !self.stream_alive(time_s, p) => return Err(Refusal::NoOffboardStream),
+                    FlightMode::Mission if !self.mission_available => return Err(Refusal::NoMission),
+                    FlightMode::Takeoff | FlightMode::Land if !self.armed => return Err(Refusal::NotArmed),
+                    FlightMode::Takeoff => {
+                        self.takeoff_target_m = self.home_h_m + p.f64(Param::MIS_TAKEOFF_ALT);
+                    }
+                    _ => {}
+                }
+                self.set_mode(mode, time_s, p);
+                Ok(())
+            }
+        }
+    }
+
+    fn stream_alive(&self, time_s: f64, p: &ParamStore) -> bool {
+        self.last_setpoint_s.is_some_and(|t| time_s - t <= p.f64(Param::COM_OF_LOSS_T))
+    }
+
+    /// A mode change by command (clears the failsafe latch) or by a failsafe.
+    fn set_mode(&mut self, mode: FlightMode, time_s: f64, p: &ParamStore) {
+        self.failsafe = None;
+        self.enter_mode(mode, time_s, p);
+    }
+
+    fn enter_mode(&mut self, mode: FlightMode, time_s: f64, p: &ParamStore) {
+        let was = self.mode;
+        if was == FlightMode::Mission && mode != FlightMode::Mission {
+            // Continue from where the trajectory left the reference.
+            self.shaper = Shaper::from_reference(&self.reference);
+        }
+        self.mode = mode;
+        let lim = self.limits(p);
+        match mode {
+            FlightMode::AltCtl | FlightMode::Loiter => self.shaper.hold(&lim),
+            FlightMode::Takeoff => {
+                self.shaper.hold(&lim);
+                let target = self.takeoff_target_m.min(lim.alt_max_m);
+                let _ = self.shaper.set_altitude(target, &lim);
+                if self.armed && !self.in_air {
+                    self.landed = LandedState::Takeoff;
+                }
+            }
+            FlightMode::Land => {
+                self.shaper.hold(&lim);
+                self.shaper.descend();
+                self.touchdown_since_s = None;
+                self.touched_down_at_s = None;
+                if self.in_air {
+                    self.landed = LandedState::Landing;
+                }
+            }
+            FlightMode::Offboard => {
+                self.shaper.hold(&lim);
+                if let Some((r, pi, y)) = self.pending_attitude {
+                    let _ = self.shaper.set_attitude(r, pi, y, &lim);
+                }
+                if let Some(h) = self.pending_alt {
+                    let _ = self.shaper.set_altitude(h, &lim);
+                }
+                if let Some(y) = self.pending_yaw {
+                    let _ = self.shaper.set_yaw(y);
+                }
+            }
+            FlightMode::Mission => {
+                self.mission_start_s = time_s;
+                self.mission_blend = Some(self.reference);
+            }
+        }
+        if was != mode {
+            self.notice(time_s, Severity::Info, Text::format(format_args!("mode {}", mode.name())));
+        }
+    }
+
+    fn disarm(&mut self, time_s: f64, why: &str) {
+        self.armed = false;
+        self.in_air = false;
+        self.landed = LandedState::OnGround;
+        self.touchdown_since_s = None;
+        self.touched_down_at_s = None;
+        self.notice(time_s, Severity::Info, Text::from_str_truncated(why));
+        if self.mode == FlightMode::Land || self.mode == FlightMode::Takeoff {
+            self.mode = FlightMode::AltCtl;
+        }
+    }
+
+    /// A setpoint at autopilot time `time_s`. Non-finite values are refused (nothing
+    /// changes); in OFFBOARD the targets change now, clamped into the envelope; otherwise the
+    /// setpoint is recorded (it keeps the stream alive and seeds OFFBOARD on entry).
+    pub fn setpoint(&mut self, sp: &Setpoint, time_s: f64, p: &ParamStore) -> Result<SetpointOutcome, SetpointError> {
+        sp.validate()?;
+        self.last_setpoint_s = Some(time_s);
+        match *sp {
+            Setpoint::Attitude { roll_rad, pitch_rad, yaw_rad } => {
+                self.pending_attitude = Some((roll_rad, pitch_rad, yaw_rad));
+                if yaw_rad.is_some() {
+                    self.pending_yaw = None;
+                }
+            }
+            Setpoint::Altitude { alt_m, yaw_rad } => {
+                if alt_m.is_some() {
+                    self.pending_alt = alt_m;
+                }
+                if yaw_rad.is_some() {
+                    self.pending_yaw = yaw_rad;
+                }
+            }
+        }
+        let lim = self.limits(p);
+        let mut clamped = Clamped::default();
+        let applied = self.mode == FlightMode::Offboard;
+        match *sp {
+            Setpoint::Attitude { roll_rad, pitch_rad, yaw_rad } => {
+                let (r, pi, _) = crate::shaper::limit_tilt(roll_rad, pitch_rad, lim.tilt_max_rad);
+                clamped.tilt = r != roll_rad || pi != pitch_rad;
+                if applied {
+                    clamped = self.shaper.set_attitude(roll_rad, pitch_rad, yaw_rad, &lim)?;
+                }
+            }
+            Setpoint::Altitude { alt_m, yaw_rad } => {
+                if let Some(h) = alt_m {
+                    clamped.altitude = h < lim.alt_min_m || h > lim.alt_max_m;
+                    if applied {
+                        clamped = self.shaper.set_altitude(h, &lim)?;
+                    }
+                }
+                if let (true, Some(y)) = (applied, yaw_rad) {
+                    self.shaper.set_yaw(y)?;
+                }
+            }
+        }
+        if clamped.any() && time_s - self.clamp_notice_at_s >= CLAMP_NOTICE_MIN_S {
+            self.clamp_notice_at_s = time_s;
+            let what = if clamped.tilt { "tilt" } else { "altitude" };
+            self.notice(time_s, Severity::Warning, Text::format(format_args!("setpoint clamped: {what} outside envelope")));
+        }
+        Ok(SetpointOutcome { applied, clamped })
+    }
+
+    /// One control step at autopilot time `inputs.time_s`. Allocation-free.
+    pub fn step(&mut self, inputs: &Inputs, p: &ParamStore) -> Outputs {
+        let t = inputs.time_s;
+        let dt = match self.last_time_s {
+            Some(prev) if t.is_finite() && t > prev => (t - prev).min(MAX_STEP_S),
+            _ => 0.0,
+        };
+        if t.is_finite() && self.last_time_s.is_none_or(|prev| t > prev) {
+            self.last_time_s = Some(t);
+        }
+        let t = self.now();
+        let state_ok = inputs.state.is_finite();
+        if state_ok {
+            self.last_state = inputs.state;
+        }
+        let state = self.last_state;
+        self.mission_available = inputs.mission_reference.is_some_and(|r| r.is_finite());
+        let just_armed = std::mem::take(&mut self.just_armed);
+        let mut just_disarmed = false;
+
+        // Sim link.
+        if !inputs.sim_link_alive && !self.sim_lost_reported {
+            self.sim_lost_reported = true;
+            self.notice(t, Severity::Critical, Text::from_str_truncated("sim link lost"));
+        } else if inputs.sim_link_alive && self.sim_lost_reported {
+            self.sim_lost_reported = false;
+            self.notice(t, Severity::Info, Text::from_str_truncated("sim link back"));
+        }
+
+        if !self.armed {
+            // Follow the vehicle so that arming starts the reference where it is.
+            if state_ok {
+                self.shaper = Shaper::at_rest(&state.xi1);
+                self.home_h_m = state.xi1[3];
+            }
+            self.reference = self.shaper.reference();
+            return self.outputs(state, just_armed, false);
+        }
+
+        let h_rel = state.xi1[3] - self.home_h_m;
+        if state_ok && !self.in_air && h_rel > p.f64(Param::LNDMC_ALT_GND) && self.touched_down_at_s.is_none() {
+            self.in_air = true;
+            self.landed = match self.mode {
+                FlightMode::Takeoff => LandedState::Takeoff,
+                FlightMode::Land => LandedState::Landing,
+                _ => LandedState::InAir,
+            };
+        }
+
+        if state_ok {
+            self.failsafes(inputs, &state, h_rel, t, p);
+        }
+
+        // Mode behaviour.
+        match self.mode {
+            FlightMode::Takeoff => {
+                if self.shaper.axis(3).is_settled(0.0) && self.shaper.axis(3).x >= self.takeoff_target_m.min(self.limits(p).alt_max_m) - 1e-9 {
+                    self.notice(t, Severity::Info, Text::from_str_truncated("takeoff complete"));
+                    self.enter_mode(FlightMode::AltCtl, t, p);
+                    if self.in_air {
+                        self.landed = LandedState::InAir;
+                    }
+                }
+            }
+            FlightMode::Land => {
+                if let Some(td) = self.touched_down_at_s {
+                    if t - td >= p.f64(Param::COM_DISARM_LAND) {
+                        self.disarm(t, "landed, disarmed");
+                        just_disarmed = true;
+                    }
+                } else if state_ok {
+                    let slow = state.xi2[3].abs() < p.f64(Param::LNDMC_Z_VEL_MAX);
+                    let low_thrust = inputs.force_cmd_n.sum() < p.f64(Param::LNDMC_THR_FRAC) * self.weight_n;
+                    if !self.in_air || (slow && low_thrust) {
+                        let since = *self.touchdown_since_s.get_or_insert(t);
+                        if !self.in_air || t - since >= p.f64(Param::LNDMC_TRIG_S) {
+                            self.touched_down_at_s = Some(t);
+                            self.in_air = false;
+                            self.landed = LandedState::OnGround;
+                            let lim = self.limits(p);
+                            self.shaper.stop(&lim);
+                            self.notice(t, Severity::Info, Text::from_str_truncated("touchdown"));
+                        }
+                    } else {
+                        self.touchdown_since_s = None;
+                    }
+                }
+            }
+            _ => {}
+        }
+        if self.armed && !self.in_air && self.mode != FlightMode::Takeoff && self.touched_down_at_s.is_none() {
+            let prflt = p.f64(Param::COM_DISARM_PRFLT);
+            if prflt > 0.0 && t - self.armed_at_s >= prflt {
+                self.disarm(t, "disarmed: no takeoff");
+                just_disarmed = true;
+            }
+        }
+        if !self.armed {
+            self.reference = self.shaper.reference();
+            return self.outputs(state, just_armed, just_disarmed);
+        }
+
+        // Reference.
+        let lim = self.limits(p);
+        let shaped = self.shaper.step(dt, &lim);
+        self.reference = if self.mode == FlightMode::Mission {
+            match inputs.mission_reference.filter(|r| r.is_finite()) {
+                Some(traj) => match self.mission_blend {
+                    Some(_) => {
+                        let tau = t - self.mission_start_s;
+                        let blend_s = p.f64(Param::MIS_BLEND_S);
+                        if tau >= blend_s {
+                            self.mission_blend = None;
+                            traj
+                        } else {
+                            blend(&shaped, &traj, tau, blend_s)
+                        }
+                    }
+                    None => traj,
+                },
+                None => {
+                    // The trajectory ended or went away: hold from where it left us.
+                    self.notice(t, Severity::Warning, Text::from_str_truncated("mission ended: holding"));
+                    self.enter_mode(FlightMode::AltCtl, t, p);
+                    self.shaper.reference()
+                }
+            }
+        } else {
+            shaped
+        };
+        // The shaper keeps following the held reference during the blend; once the mission
+        // flies on its own, keep it at the mission reference so leaving is seamless.
+        if self.mode == FlightMode::Mission && self.mission_blend.is_none() {
+            self.shaper = Shaper::from_reference(&self.reference);
+        }
+        self.outputs(state, just_armed, just_disarmed)
+    }
+
+    fn failsafes(&mut self, inputs: &Inputs, state: &State, h_rel: f64, t: f64, p: &ParamStore) {
+        // Envelope.
+        let tilt = tilt_rad(state);
+        let tilt_max = p.f64(Param::FS_TILT_MAX);
+        let alt_max = p.f64(Param::FS_ALT_MAX);
+        let exceeded = if tilt > tilt_max {
+            Some(Failsafe::Tilt)
+        } else if h_rel > alt_max {
+            Some(Failsafe::Altitude)
+        } else {
+            None
+        };
+        match exceeded {
+            Some(which) if self.in_air && !self.envelope_latched => {
+                self.envelope_latched = true;
+                let act = p.value(Param::FS_ENV_ACT) as i32;
+                let action = match act {
+                    1 => " recovering",
+                    2 => " landing",
+                    _ => "",
+                };
+                let text = match which {
+                    Failsafe::Tilt => Text::format(format_args!(
+                        "failsafe: tilt {:.0} deg > {:.0} deg{action}",
+                        tilt.to_degrees(),
+                        tilt_max.to_degrees()
+                    )),
+                    _ => Text::format(format_args!("failsafe: altitude {h_rel:.1} m > {alt_max:.1} m{action}")),
+                };
+                self.notice(t, Severity::Critical, text);
+                match act {
+                    1 => self.failsafe_mode(which, FlightMode::AltCtl, t, p),
+                    2 => self.failsafe_mode(which, FlightMode::Land, t, p),
+                    _ => {}
+                }
+            }
+            None => self.envelope_latched = false,
+            _ => {}
+        }
+        // OFFBOARD stream.
+        if self.mode == FlightMode::Offboard && !self.stream_alive(t, p) {
+            let land = p.value(Param::COM_OBL_ACT) as i32 == 0;
+            self.notice(
+                t,
+                Severity::Critical,
+                Text::from_str_truncated(if land { "failsafe: offboard lost, landing" } else { "failsafe: offboard lost, holding" }),
+            );
+            self.failsafe_mode(Failsafe::OffboardLoss, if land { FlightMode::Land } else { FlightMode::AltCtl }, t, p);
+        }
+        // GCS links.
+        let lost = inputs.gcs_silence_s.is_some_and(|s| !(s <= p.f64(Param::COM_DL_LOSS_T)));
+        if lost && !self.gcs_loss_latched {
+            self.gcs_loss_latched = true;
+            let act = p.value(Param::NAV_DLL_ACT) as i32;
+            if self.in_air && act != 0 && self.mode != FlightMode::Land {
+                let land = act == 3;
+                self.notice(
+                    t,
+                    Severity::Critical,
+                    Text::from_str_truncated(if land { "failsafe: GCS link lost, landing" } else { "failsafe: GCS link lost, holding" }),
+                );
+                let to = if land { FlightMode::Land } else { FlightMode::AltCtl };
+                if self.mode != to {
+                    self.failsafe_mode(Failsafe::GcsLoss, to, t, p);
+                }
+            } else {
+                self.notice(t, Severity::Warning, Text::from_str_truncated("GCS link lost"));
+            }
+        } else if !lost && self.gcs_loss_latched {
+            self.gcs_loss_latched = false;
+            self.notice(t, Severity::Info, Text::from_str_truncated("GCS link back"));
+        }
+    }
+
+    fn failsafe_mode(&mut self, which: Failsafe, mode: FlightMode, t: f64, p: &ParamStore) {
+        self.enter_mode(mode, t, p);
+        self.failsafe = Some(which);
+    }
+
+    fn outputs(&self, state: State, just_armed: bool, just_disarmed: bool) -> Outputs {
+        let mut control_state = state;
+        control_state.xi1[2] = align_yaw(state.xi1[2], self.reference.pos[2]);
+        Outputs {
+            reference: self.reference,
+            control_state,
+            armed: self.armed,
+            mode: self.mode,
+            landed: self.landed,
+            just_armed,
+            just_disarmed,
+            failsafe: self.failsafe,
+        }
+    }
+}
+
+/// Tilt of the body z axis from the vertical, acos(cos φ cos θ) [rad].
+pub fn tilt_rad(state: &State) -> f64 {
+    (state.xi1[0].cos() * state.xi1[1].cos()).clamp(-1.0, 1.0).acos()
+}
+
+/// C² blend from reference `a` to `b` over `duration_s`, at `tau_s` into it, with the quintic
+/// smoothstep s: pos = a + s (b − a), and its exact first and second derivatives.
+pub fn blend(a: &Reference, b: &Reference, tau_s: f64, duration_s: f64) -> Reference {
+    let (s, ds, dds) = dobc::kinematics::smoothstep5(tau_s / duration_s);
+    let (ds, dds) = (ds / duration_s, dds / (duration_s * duration_s));
+    let mut dp = b.pos - a.pos;
+    dp[2] = crate::shaper::wrap_pi(dp[2]);
+    let dv = b.vel - a.vel;
+    let da = b.acc - a.acc;
+    Reference {
+        pos: a.pos + dp * s,
+        vel: a.vel + dv * s + dp * ds,
+        acc: a.acc + da * s + dv * (2.0 * ds) + dp * dds,
+    }
+}
+
+impl fmt::Display for Failsafe {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Failsafe::OffboardLoss => "offboard setpoints lost",
+            Failsafe::GcsLoss => "GCS links lost",
+            Failsafe::Tilt => "tilt envelope exceeded",
+            Failsafe::Altitude => "altitude envelope exceeded",
+        })
+    }
+}
