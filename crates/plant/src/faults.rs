@@ -32,18 +32,18 @@ pub enum FaultKind {
 pub struct FaultEvent {
     /// Motor index, 0-based (motor 1 is 0).
     pub motor: usize,
-    /// Onset time [s].
+    /// Onset time \[s\].
     pub start_s: f64,
-    /// Ramp-in duration [s]; 0 for an abrupt fault.
+    /// Ramp-in duration \[s\]; 0 for an abrupt fault.
     pub ramp_s: f64,
-    /// Time from which the fault is gone [s]; `None` for permanent.
+    /// Time from which the fault is gone \[s\]; `None` for permanent.
     pub end_s: Option<f64>,
     /// What the fault does.
     pub kind: FaultKind,
 }
 
 impl FaultEvent {
-    /// Ramp factor in [0, 1] at time `t_s`.
+    /// Ramp factor in \[0, 1\] at time `t_s`.
     pub fn ramp(&self, t_s: f64) -> f64 {
         if t_s < self.start_s || self.end_s.is_some_and(|e| t_s >= e) {
             return 0.0;

@@ -9,14 +9,15 @@
 //!
 //! Both integrate with classical RK4 over one step with the commanded forces held
 //! (zero-order hold); faults ([`FaultSchedule`]) are evaluated at the RK4 stage times. Both are
-//! usable as `Box<dyn Plant + Send>`.
+//! usable as `Box<dyn Plant + Send>`. Near hover and at small angles the two agree to second
+//! order in angles and rates (`tests/rigid_body_agrees_with_paper_model.rs` measures it).
 //!
 //! [`sensors`] turns a [`Truth`] into noisy, seeded, deterministic sensor readings
 //! (`HIL_SENSOR`) and a noisy state estimate (`ODOMETRY`).
 
 mod faults;
 mod paper;
-mod rigid_body;
+pub mod rigid_body;
 pub mod sensors;
 
 pub use faults::{FaultEvent, FaultKind, FaultSchedule};
@@ -30,19 +31,19 @@ use nalgebra::Vector3;
 /// What the plant knows at a sample: the truth, for the sim link and the truth log.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Truth {
-    /// Sim time [s].
+    /// Sim time \[s\].
     pub time_s: f64,
     /// Rigid-body state (NED / FRD).
     pub state: RigidState,
-    /// Specific force (accelerometer reading without noise) in FRD [m/s²].
+    /// Specific force (accelerometer reading without noise) in FRD \[m/s²\].
     pub specific_force_frd_m_s2: Vector3<f64>,
     /// Forces commanded over the step that ended at `time_s` (held into the next one until a
-    /// new command arrives) [N], motors 1..4.
+    /// new command arrives) \[N\], motors 1..4.
     pub force_cmd_n: Vec4,
-    /// Forces the rotors produce at `time_s` with that command, after faults and motor lag [N].
+    /// Forces the rotors produce at `time_s` with that command, after faults and motor lag \[N\].
     pub force_applied_n: Vec4,
     /// True fault ΔF at `time_s` for that command (after clamping the applied force to ≥ 0)
-    /// [N]; ≤ 0 for losses.
+    /// \[N\]; ≤ 0 for losses.
     pub delta_f_n: Vec4,
     /// The vehicle rests on the ground.
     pub on_ground: bool,
@@ -52,10 +53,11 @@ pub struct Truth {
 pub trait Plant {
     /// The current truth.
     fn truth(&self) -> Truth;
-    /// Sim time [s].
+    /// Sim time \[s\].
     fn time_s(&self) -> f64;
     /// Integrates over `[t, t + dt_s]` with `force_cmd_n` held (zero-order hold), by RK4.
-    /// Non-finite commands are treated as zero force (a dead motor), never propagated.
+    /// Non-finite commands are treated as zero force (a dead motor), never propagated; a `dt_s`
+    /// that is not finite and positive leaves the plant unchanged.
     fn step(&mut self, dt_s: f64, force_cmd_n: &Vec4);
     /// The faults applied by this plant; mutable for live injection.
     fn faults_mut(&mut self) -> &mut FaultSchedule;

@@ -71,6 +71,9 @@ impl Plant for PaperPlant {
     }
 
     fn step(&mut self, dt_s: f64, force_cmd_n: &Vec4) {
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return;
+        }
         let cmd = force_cmd_n.map(|f| if f.is_finite() { f } else { 0.0 });
         let (t, s, h) = (self.time_s, self.state, dt_s);
         let k1 = self.deriv(t, &s, &cmd);

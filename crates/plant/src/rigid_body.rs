@@ -53,13 +53,13 @@ pub const MAX_SUBSTEPS: usize = 64;
 /// Options of the rigid-body plant beyond the vehicle itself.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RigidBodyOptions {
-    /// First-order motor lag time constant [s]; 0 = instantaneous force.
+    /// First-order motor lag time constant \[s\]; 0 = instantaneous force.
     pub motor_time_constant_s: f64,
     /// Ground plane at h = 0 (NED z = 0): the vehicle rests on it, cannot sink below it.
     pub ground_contact: bool,
-    /// Steady wind, NED [m/s].
+    /// Steady wind, NED \[m/s\].
     pub wind_ned_m_s: Vector3<f64>,
-    /// Linear translational drag [N per m/s of air-relative velocity]; 0 = none.
+    /// Linear translational drag \[N per m/s of air-relative velocity\]; 0 = none.
     pub linear_drag_n_s_m: f64,
 }
 
@@ -164,7 +164,7 @@ pub struct RigidBody {
     inertia_kg_m2: Vector3<f64>,
     options: RigidBodyOptions,
     state: RigidState,
-    /// Force each rotor produces [N] (the lag state; equals the faulted command without lag).
+    /// Force each rotor produces \[N\] (the lag state; equals the faulted command without lag).
     motor_force_n: Vec4,
     time_s: f64,
     faults: FaultSchedule,
@@ -246,14 +246,15 @@ impl RigidBody {
         &self.options
     }
 
-    /// Sets the steady wind (NED, m/s) from now on; non-finite components are ignored.
+    /// Sets the steady wind (NED, m/s) from now on. A wind with a non-finite component is
+    /// refused: the previous wind stays.
     pub fn set_wind_ned_m_s(&mut self, wind_ned_m_s: Vector3<f64>) {
         if wind_ned_m_s.iter().all(|w| w.is_finite()) {
             self.options.wind_ned_m_s = wind_ned_m_s;
         }
     }
 
-    /// Force each rotor produces now [N] (after faults and motor lag).
+    /// Force each rotor produces now \[N\] (after faults and motor lag).
     pub fn motor_force_n(&self) -> &Vec4 {
         &self.motor_force_n
     }
@@ -262,7 +263,7 @@ impl RigidBody {
         self.options.motor_time_constant_s > 0.0
     }
 
-    /// Net force on the vehicle without the ground, NED [N], and thrust in FRD [N].
+    /// Net force on the vehicle without the ground, NED \[N\], and thrust in FRD \[N\].
     fn forces(
         &self,
         rot: &Matrix3<f64>,

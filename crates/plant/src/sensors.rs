@@ -22,26 +22,26 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use std::fmt;
 
-/// Earth's magnetic field in NED [gauss]: 0.21 north, 0 east, 0.42 down.
+/// Earth's magnetic field in NED \[gauss\]: 0.21 north, 0 east, 0.42 down.
 pub const MAG_FIELD_NED_GAUSS: Vector3<f64> = Vector3::new(0.21, 0.0, 0.42);
-/// Temperature reported by the sensor [°C].
+/// Temperature reported by the sensor \[°C\].
 pub const TEMPERATURE_DEGC: f64 = 15.0;
-/// ISA sea-level pressure [hPa].
+/// ISA sea-level pressure \[hPa\].
 pub const ISA_SEA_LEVEL_PRESSURE_HPA: f64 = 1013.25;
-/// ISA sea-level temperature [K].
+/// ISA sea-level temperature \[K\].
 pub const ISA_SEA_LEVEL_TEMPERATURE_K: f64 = 288.15;
-/// ISA tropospheric lapse rate [K/m].
+/// ISA tropospheric lapse rate \[K/m\].
 pub const ISA_LAPSE_RATE_K_M: f64 = 0.0065;
-/// Top of the ISA troposphere [m]; above it (to 20 km) the ISA is isothermal at 216.65 K.
+/// Top of the ISA troposphere \[m\]; above it (to 20 km) the ISA is isothermal at 216.65 K.
 pub const ISA_TROPOPAUSE_M: f64 = 11_000.0;
-/// Standard gravity g0 [m/s²].
+/// Standard gravity g0 \[m/s²\].
 const G0_M_S2: f64 = 9.80665;
-/// Specific gas constant of dry air R / M [J/(kg K)].
+/// Specific gas constant of dry air R / M \[J/(kg K)\].
 const R_AIR_J_KG_K: f64 = 287.052_87;
 /// The ISA tropospheric exponent g0 / (R_air L) ≈ 5.2559.
 const ISA_EXPONENT: f64 = G0_M_S2 / (R_AIR_J_KG_K * ISA_LAPSE_RATE_K_M);
 
-/// ISA static pressure [hPa] at geopotential altitude `alt_m` [m], from −1 km to 20 km
+/// ISA static pressure \[hPa\] at geopotential altitude `alt_m` \[m\], from −1 km to 20 km
 /// (troposphere `p0 (1 − L h / T0)^(g0 / (R L))`, then the isothermal layer
 /// `p11 exp(−g0 (h − 11 km) / (R T11))`); altitudes outside are clamped to that range.
 pub fn isa_pressure_hpa(alt_m: f64) -> f64 {
@@ -60,7 +60,7 @@ pub fn isa_pressure_hpa(alt_m: f64) -> f64 {
     }
 }
 
-/// Pressure altitude [m] of a static pressure `p_hpa` [hPa]: the inverse of
+/// Pressure altitude \[m\] of a static pressure `p_hpa` \[hPa\]: the inverse of
 /// [`isa_pressure_hpa`] over its range.
 pub fn isa_pressure_altitude_m(p_hpa: f64) -> f64 {
     let t0 = ISA_SEA_LEVEL_TEMPERATURE_K;
@@ -77,22 +77,22 @@ pub fn isa_pressure_altitude_m(p_hpa: f64) -> f64 {
 /// Standard deviations of white Gaussian noise; 0 = exact.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SensorNoise {
-    /// Gyroscope, per axis [rad/s].
+    /// Gyroscope, per axis \[rad/s\].
     pub gyro_std_rad_s: f64,
-    /// Accelerometer, per axis [m/s²].
+    /// Accelerometer, per axis \[m/s²\].
     pub accel_std_m_s2: f64,
-    /// Barometric (pressure) altitude [m].
+    /// Barometric (pressure) altitude \[m\].
     pub baro_std_m: f64,
-    /// Magnetometer, per axis [gauss].
+    /// Magnetometer, per axis \[gauss\].
     pub mag_std_gauss: f64,
     /// State estimate (`ODOMETRY`, what the controller sees): attitude, as a small rotation
-    /// with this std per body axis [rad].
+    /// with this std per body axis \[rad\].
     pub attitude_std_rad: f64,
-    /// State estimate: body rates, per axis [rad/s].
+    /// State estimate: body rates, per axis \[rad/s\].
     pub rate_std_rad_s: f64,
-    /// State estimate: altitude (NED z) [m].
+    /// State estimate: altitude (NED z) \[m\].
     pub altitude_std_m: f64,
-    /// State estimate: climb rate (NED v_z) [m/s].
+    /// State estimate: climb rate (NED v_z) \[m/s\].
     pub climb_rate_std_m_s: f64,
 }
 
@@ -142,19 +142,19 @@ impl std::error::Error for SensorNoiseError {}
 /// One sensor sample: the content of `HIL_SENSOR`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SensorSample {
-    /// Sim time [s].
+    /// Sim time \[s\].
     pub time_s: f64,
-    /// Body rates, FRD [rad/s].
+    /// Body rates, FRD \[rad/s\].
     pub gyro_frd_rad_s: Vector3<f64>,
-    /// Specific force, FRD [m/s²] (−g on z at rest, level).
+    /// Specific force, FRD \[m/s²\] (−g on z at rest, level).
     pub accel_frd_m_s2: Vector3<f64>,
-    /// Magnetic field, FRD [gauss].
+    /// Magnetic field, FRD \[gauss\].
     pub mag_frd_gauss: Vector3<f64>,
-    /// Static pressure [hPa], consistent with `pressure_alt_m` through the ISA.
+    /// Static pressure \[hPa\], consistent with `pressure_alt_m` through the ISA.
     pub abs_pressure_hpa: f64,
-    /// Pressure altitude [m].
+    /// Pressure altitude \[m\].
     pub pressure_alt_m: f64,
-    /// Temperature [°C].
+    /// Temperature \[°C\].
     pub temperature_degc: f64,
 }
 

@@ -242,6 +242,20 @@ fn non_finite_commands_act_as_zero_force_and_bad_dt_changes_nothing() {
     a.step(-1e-3, &Vec4::repeat(fh));
     a.step(0.0, &Vec4::repeat(fh));
     assert_eq!(a.truth(), before);
+
+    // The paper plant follows the same rules.
+    let initial = State::new(Vec4::new(0.0, 0.0, 0.0, 5.0), Vec4::zeros());
+    let mut p = PaperPlant::new(Model::paper(), initial, FaultSchedule::default());
+    let mut q = p.clone();
+    for _ in 0..100 {
+        p.step(1e-3, &Vec4::new(fh, f64::NEG_INFINITY, fh, f64::NAN));
+        q.step(1e-3, &Vec4::new(fh, 0.0, fh, 0.0));
+    }
+    assert_eq!(p.truth(), q.truth());
+    let before = p.truth();
+    p.step(f64::INFINITY, &Vec4::repeat(fh));
+    p.step(-1.0, &Vec4::repeat(fh));
+    assert_eq!(p.truth(), before);
 }
 
 #[test]

@@ -1,0 +1,159 @@
+//! The physics and sensor steps never touch the heap: a counting global allocator sees zero
+//! allocations over many steps of every plant configuration and of the sensor models.
+#![allow(unsafe_code)] // a GlobalAlloc wrapper is unsafe by definition; it only counts
+
+use dobc::kinematics::{RigidState, rigid_state};
+use dobc::{Model, State, Vec4, Vehicle};
+use nalgebra::Vector3;
+use plant::sensors::{SensorNoise, Sensors};
+use plant::{FaultEvent, FaultKind, FaultSchedule, PaperPlant, Plant, RigidBody, RigidBodyOptions};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+fn note() {
+    if COUNTING.try_with(|c| c.get()).unwrap_or(false) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+// SAFETY: forwards every call to `System` unchanged; only counts (on the measuring thread).
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations made by `f` on this thread.
+fn allocations_in(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    COUNTING.with(|c| c.set(true));
+    f();
+    COUNTING.with(|c| c.set(false));
+    ALLOCATIONS.load(Ordering::Relaxed) - before
+}
+
+fn faults() -> FaultSchedule {
+    FaultSchedule::new(vec![
+        FaultEvent {
+            motor: 0,
+            start_s: 0.1,
+            ramp_s: 0.2,
+            end_s: None,
+            kind: FaultKind::Offset {
+                bias_n: 1.0,
+                amp_n: 0.5,
+                omega_rad_s: 2.0,
+                phase_rad: 0.0,
+            },
+        },
+        FaultEvent {
+            motor: 1,
+            start_s: 0.2,
+            ramp_s: 0.0,
+            end_s: Some(0.4),
+            kind: FaultKind::Partial { fraction: 0.3 },
+        },
+        FaultEvent {
+            motor: 2,
+            start_s: 0.3,
+            ramp_s: 0.0,
+            end_s: None,
+            kind: FaultKind::Total,
+        },
+    ])
+}
+
+#[test]
+fn plant_and_sensor_steps_do_not_allocate() {
+    // The counter itself must work, or a zero below would prove nothing.
+    assert!(allocations_in(|| drop(std::hint::black_box(vec![1u8; 16]))) >= 1);
+
+    let v = Vehicle::paper();
+    let initial = State::new(Vec4::new(0.02, -0.01, 0.0, 0.0), Vec4::zeros()); // on the ground
+    let mut plants: Vec<Box<dyn Plant + Send>> =
+        vec![Box::new(PaperPlant::new(Model::paper(), initial, faults()))];
+    for opts in [
+        RigidBodyOptions::default(),
+        RigidBodyOptions {
+            ground_contact: false,
+            ..RigidBodyOptions::default()
+        },
+        RigidBodyOptions {
+            motor_time_constant_s: 0.02,
+            ground_contact: true,
+            wind_ned_m_s: Vector3::new(3.0, 0.0, 0.0),
+            linear_drag_n_s_m: 0.3,
+        },
+        // Sub-stepped lag.
+        RigidBodyOptions {
+            motor_time_constant_s: 0.003,
+            ..RigidBodyOptions::default()
+        },
+    ] {
+        plants.push(Box::new(RigidBody::new(
+            v,
+            rigid_state(&initial, [0.0, 0.0], [0.0, 0.0]),
+            faults(),
+            opts,
+        )));
+    }
+    let noise = SensorNoise {
+        gyro_std_rad_s: 0.01,
+        accel_std_m_s2: 0.1,
+        baro_std_m: 0.3,
+        mag_std_gauss: 0.01,
+        attitude_std_rad: 0.01,
+        rate_std_rad_s: 0.01,
+        altitude_std_m: 0.05,
+        climb_rate_std_m_s: 0.05,
+    };
+    let mut sensors = Sensors::new(noise, 1);
+    let fh = v.hover_force_n();
+    for (i, p) in plants.iter_mut().enumerate() {
+        let (mut rested, mut flew) = (false, false);
+        let n = allocations_in(|| {
+            // 2 s: through every fault onset and end; with ground, resting then lifting off.
+            for k in 0..1000 {
+                let up = if k < 300 { 0.0 } else { 3.0 };
+                let cmd = Vec4::new(fh + up, fh + up + 0.01, fh + up, fh + up - 0.01);
+                p.step(2e-3, &cmd);
+                let t = p.truth();
+                std::hint::black_box(sensors.sample(&t));
+                std::hint::black_box(sensors.observe_state(&t.state));
+                rested |= t.on_ground;
+                flew |= !t.on_ground;
+            }
+            let _: RigidState = p.truth().state;
+        });
+        assert_eq!(n, 0, "plant {i}: allocations in 1000 steps");
+        assert!(flew, "plant {i} never flew");
+        // Plants 1, 3 and 4 (rigid body, ground on) rest first: the held path ran too.
+        assert_eq!(
+            rested,
+            matches!(i, 1 | 3 | 4),
+            "plant {i} on_ground history"
+        );
+    }
+}
