@@ -1,0 +1,19 @@
+//! # ftquad-autopilot — the fixed-rate DOBC loop as a process
+//!
+//! The autopilot flies a plant over the MAVLink sim link (`docs/sim-link.md`): state in
+//! (`ODOMETRY`, or `HIL_STATE_QUATERNION` from PX4-style simulators), the paper's coordinates,
+//! the fault observer and the composite (or plain backstepping) law, the vehicle's output
+//! mapping, `HIL_ACTUATOR_CONTROLS` out. It never reads the plant's faults: its estimate comes
+//! from the observer alone.
+//!
+//! - [`pilot`]: one control step, pure.
+//! - [`runner`]: the lockstep and real-time loops, GCS telemetry, failure forwarding.
+//! - [`flight_log`]: the per-step CSV.
+
+pub mod flight_log;
+pub mod pilot;
+pub mod runner;
+
+pub use flight_log::{FLIGHT_LOG_COLUMNS, FlightLog, ModeColumns};
+pub use pilot::{Pilot, PilotStep};
+pub use runner::{Ending, Options, Summary, run};

@@ -1,0 +1,199 @@
+//! `autopilot`: the fixed-rate DOBC loop against a plant over the MAVLink sim link.
+
+use anyhow::Context;
+use autopilot::{Ending, Options};
+use clap::Parser;
+use dobc::Law;
+use link::{Endpoint, GeoOrigin};
+use scenario::Scenario;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Exit code when the sim link went silent or closed before the scenario ended.
+const EXIT_SIM_LOST: u8 = 3;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "autopilot",
+    version,
+    about = "ftquad autopilot: the DOBC loop (Baldini et al. 2018) against a plant over the MAVLink sim link",
+    long_about = "ftquad autopilot: the DOBC loop (Baldini et al. 2018) against a plant over the MAVLink sim link.\n\n\
+        Lockstep (default): one control step per new state sample, on sim time; a repeated sample is \
+        answered with the cached answer. --realtime: a fixed-rate loop on this machine's clock with the \
+        latest state, period jitter and overruns reported at exit. With a scenario (default: the \
+        embedded paper scenario) the autopilot arms at t = 0 and tracks the scenario's references.\n\n\
+        Stops when the plant announces it stops, when the sim link has been quiet for --end-linger \
+        after the scenario's last sample (or --sim-timeout before it), or on SIGINT/SIGTERM, with the \
+        flight log flushed. Exit codes: 0 done, 3 the sim link was lost, 1 any other error."
+)]
+struct Args {
+    /// Sim-link connection string (udpout:, tcpout:, udpin:, tcpin:).
+    #[arg(long, default_value = "udpout:127.0.0.1:4560", value_name = "URL")]
+    sim: String,
+    /// Scenario file (TOML); default: the embedded paper scenario.
+    #[arg(long, value_name = "FILE")]
+    scenario: Option<PathBuf>,
+    /// Control rate [Hz] (default: the scenario's).
+    #[arg(long, value_name = "HZ")]
+    rate_hz: Option<f64>,
+    /// GCS link (repeatable), e.g. udpout:127.0.0.1:14550.
+    #[arg(long, value_name = "URL")]
+    gcs: Vec<String>,
+    /// DOBC_EN: 1 composite DOBC law (eq. 25), 0 plain backstepping (observer still runs).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(0..=1), value_name = "0|1")]
+    dobc_en: u8,
+    /// Real-time mode: fixed-rate loop on the wall clock, latest state.
+    #[arg(long)]
+    realtime: bool,
+    /// Per-step flight log (CSV).
+    #[arg(long, value_name = "FILE")]
+    flight_log: Option<PathBuf>,
+    /// Write a JSON summary of the run (counts, timing, CPU time) here.
+    #[arg(long, value_name = "FILE")]
+    summary: Option<PathBuf>,
+    /// Stop when the sim link has been silent this long [s].
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    sim_timeout: f64,
+    /// Lockstep: after the scenario's last sample, stop after this long without traffic [s].
+    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    end_linger: f64,
+    /// tcpout: keep retrying the connection this long [s].
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    connect_timeout: f64,
+    /// Busy-poll the socket this long before blocking while waiting for a sample [µs].
+    #[arg(long, default_value_t = 0, value_name = "US")]
+    spin_us: u64,
+    /// Real time: stop sleeping this long before each deadline and spin [µs].
+    #[arg(long, default_value_t = rt::DEFAULT_SPIN_MARGIN.as_micros() as u64, value_name = "US")]
+    spin_margin_us: u64,
+    /// Geodetic origin for HIL_STATE_QUATERNION as LAT_DEG,LON_DEG,ALT_M (default: the
+    /// position of the first sample, h = 0 there).
+    #[arg(long, value_name = "LAT,LON,ALT")]
+    origin: Option<String>,
+}
+
+fn seconds(name: &str, v: f64) -> anyhow::Result<Duration> {
+    anyhow::ensure!(
+        v.is_finite() && v >= 0.0,
+        "--{name} must be a finite number ≥ 0, got {v}"
+    );
+    Ok(Duration::from_secs_f64(v))
+}
+
+fn parse_origin(text: &str) -> anyhow::Result<GeoOrigin> {
+    let parts: Vec<f64> = text
+        .split(',')
+        .map(|p| {
+            p.trim()
+                .parse::<f64>()
+                .with_context(|| format!("--origin: `{p}` is not a number"))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let [lat, lon, alt] = parts[..] else {
+        anyhow::bail!("--origin: expected LAT_DEG,LON_DEG,ALT_M, got `{text}`")
+    };
+    anyhow::ensure!(
+        (-90.0..=90.0).contains(&lat) && (-180.0..=180.0).contains(&lon) && alt.is_finite(),
+        "--origin: out of range: `{text}`"
+    );
+    Ok(GeoOrigin {
+        lat_e7: (lat * 1e7).round() as i32,
+        lon_e7: (lon * 1e7).round() as i32,
+        alt_mm: (alt * 1000.0).round() as i32,
+    })
+}
+
+fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let scenario = match &args.scenario {
+        Some(path) => Scenario::load(path).context("refused scenario")?,
+        None => Scenario::paper(),
+    };
+    let rate_hz = args.rate_hz.unwrap_or(scenario.rate_hz);
+    anyhow::ensure!(
+        rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= 100_000.0,
+        "--rate-hz must be in (0, 100000], got {rate_hz}"
+    );
+    let options = Options {
+        sim: Endpoint::parse(&args.sim)?,
+        realtime: args.realtime,
+        rate_hz,
+        law: if args.dobc_en == 1 {
+            Law::Dobc
+        } else {
+            Law::Backstepping
+        },
+        flight_log: args.flight_log.clone(),
+        gcs: args
+            .gcs
+            .iter()
+            .map(|g| Endpoint::parse(g))
+            .collect::<Result<_, _>>()?,
+        sim_timeout: seconds("sim-timeout", args.sim_timeout)?,
+        end_linger: seconds("end-linger", args.end_linger)?,
+        connect_timeout: seconds("connect-timeout", args.connect_timeout)?,
+        spin: Duration::from_micros(args.spin_us),
+        origin: args.origin.as_deref().map(parse_origin).transpose()?,
+        spin_margin: Duration::from_micros(args.spin_margin_us),
+    };
+    let shutdown = rt::Shutdown::install().context("installing signal handlers")?;
+    eprintln!(
+        "autopilot: scenario `{}` ({}), {} at {rate_hz} Hz, DOBC_EN={}, sim link {}",
+        scenario.name,
+        scenario.origin,
+        if options.realtime {
+            "real time"
+        } else {
+            "lockstep"
+        },
+        args.dobc_en,
+        options.sim
+    );
+    let summary = autopilot::run(&scenario, &options, &shutdown)?;
+    eprintln!(
+        "autopilot: {:?}: {} steps to t = {} s in {:.3} s wall ({:.1}x real time), {} repeated samples answered from cache, \
+         {} stale, {} clock gaps, {} refused, {} dropped at framing, cpu {:.3} s",
+        summary.ending,
+        summary.steps,
+        summary.sim_time_s,
+        summary.wall_s,
+        summary.speed,
+        summary.duplicates,
+        summary.stale,
+        summary.clock_gaps,
+        summary.refused,
+        summary.link_dropped,
+        summary.cpu_s.unwrap_or(f64::NAN),
+    );
+    if let (Some(p), Some(l)) = (summary.period_error, summary.wake_lateness) {
+        eprintln!(
+            "autopilot: real-time period error p50 {} µs, p99 {} µs, p99.9 {} µs, max {:.1} µs; wake lateness p99 {} µs, max {:.1} µs; {} overruns in {} steps",
+            p.p50_us,
+            p.p99_us,
+            p.p999_us,
+            p.max_us,
+            l.p99_us,
+            l.max_us,
+            summary.overruns,
+            summary.steps
+        );
+    }
+    if let Some(path) = &args.summary {
+        let json = serde_json::to_string_pretty(&summary)?;
+        std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(match summary.ending {
+        Ending::PlantStopped | Ending::Completed | Ending::Signal => ExitCode::SUCCESS,
+        Ending::SimSilent | Ending::LinkClosed => ExitCode::from(EXIT_SIM_LOST),
+    })
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("autopilot: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

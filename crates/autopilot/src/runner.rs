@@ -1,0 +1,498 @@
+//! The autopilot's loops around [`Pilot`]: lockstep (one control step per new state sample,
+//! clock = sim time) and real time (a fixed-rate loop with absolute deadlines on this thread,
+//! latest state).
+//!
+//! Lockstep rules (`docs/sim-link.md`):
+//! - a sample with a new, later `time_usec` is stepped once and answered with
+//!   `HIL_ACTUATOR_CONTROLS` carrying that `time_usec`;
+//! - a repeated sample (same `time_usec`: the plant resent it because our answer was lost or
+//!   late) is answered with the cached answer, not stepped again, so a lost datagram changes
+//!   nothing in the flight;
+//! - an older sample is dropped (counted); a gap between consecutive samples other than one
+//!   period is counted as a clock gap (it never happens with plant-sim: it does not advance
+//!   without an answer);
+//! - the control path never reads the wall clock; the wall clock only paces heartbeats before
+//!   the first sample and the liveness timeouts.
+//!
+//! The run ends when the plant says it stops (`HEARTBEAT` `MAV_STATE_POWEROFF`), when the sim
+//! link has been silent for `end_linger` after the scenario's last sample (or `sim_timeout`
+//! before it), when a TCP plant closes, or on SIGINT/SIGTERM; the flight log is flushed in
+//! every case.
+
+use crate::flight_log::{FlightLog, ModeColumns};
+use crate::pilot::{Pilot, PilotStep};
+use anyhow::Context;
+use dobc::Law;
+use link::gcs::{PX4_AUTO_SUB_MODE_MISSION, PX4_MAIN_MODE_AUTO, px4_custom_mode};
+use link::sim::{time_s, time_usec};
+use link::{
+    ActuatorCommand, AutopilotIn, AutopilotLink, Endpoint, GcsHub, GcsIn, GeoOrigin, LinkError,
+    StateSample, Wait,
+};
+use rt::{Histogram, Percentiles, Shutdown};
+use scenario::Scenario;
+use std::collections::VecDeque;
+use std::fs::File;
+use std::time::{Duration, Instant};
+
+/// How the autopilot runs.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Sim-link connection string.
+    pub sim: Endpoint,
+    /// Run the fixed-rate real-time loop instead of lockstep.
+    pub realtime: bool,
+    /// Control rate [Hz].
+    pub rate_hz: f64,
+    /// DOBC_EN: composite law or plain backstepping.
+    pub law: Law,
+    /// Per-step flight log file.
+    pub flight_log: Option<std::path::PathBuf>,
+    /// GCS links.
+    pub gcs: Vec<Endpoint>,
+    /// Stop when the sim link has been silent this long (wall clock).
+    pub sim_timeout: Duration,
+    /// Lockstep: after the scenario's last sample, stop after this long without traffic.
+    pub end_linger: Duration,
+    /// `tcpout`: how long to retry connecting.
+    pub connect_timeout: Duration,
+    /// Busy-poll the socket this long before blocking when waiting for a sample.
+    pub spin: Duration,
+    /// Geodetic origin for `HIL_STATE_QUATERNION`; `None` = the first sample's position.
+    pub origin: Option<GeoOrigin>,
+    /// Real time: sleep ends this long before each deadline, then spin.
+    pub spin_margin: Duration,
+}
+
+/// Why the run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Ending {
+    /// The plant announced it stops.
+    PlantStopped,
+    /// Lockstep: the scenario's last sample was answered and the link went quiet.
+    Completed,
+    /// SIGINT/SIGTERM.
+    Signal,
+    /// No traffic on the sim link for the sim timeout.
+    SimSilent,
+    /// The TCP plant closed the connection.
+    LinkClosed,
+}
+
+/// What a run did, for the summary line and `--summary` JSON.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Summary {
+    /// How it ended.
+    pub ending: Ending,
+    /// "lockstep" or "realtime".
+    pub mode: &'static str,
+    /// The law that flew ("dobc" / "backstepping").
+    pub law: &'static str,
+    /// Control steps run (flight-log rows).
+    pub steps: u64,
+    /// Autopilot time of the last step [s].
+    pub sim_time_s: f64,
+    /// Wall time from the first sample to the end [s].
+    pub wall_s: f64,
+    /// Sim seconds per wall second.
+    pub speed: f64,
+    /// Repeated samples answered from the cache.
+    pub duplicates: u64,
+    /// Samples older than the last one (dropped).
+    pub stale: u64,
+    /// Consecutive lockstep samples more or less than one period apart.
+    pub clock_gaps: u64,
+    /// Messages refused by validation (non-finite, bad quaternion, unsupported frame).
+    pub refused: u64,
+    /// Byte runs / frames dropped at the framing level.
+    pub link_dropped: u64,
+    /// Failure injections forwarded to the plant.
+    pub failures_forwarded: u64,
+    /// Which state message the plant sent ("odometry" / "hil_state_quaternion").
+    pub state_source: Option<&'static str>,
+    /// GCS messages dropped because the GCS thread was behind.
+    pub gcs_dropped: u64,
+    /// CPU time of this process [s].
+    pub cpu_s: Option<f64>,
+    /// Real time: |actual period − nominal period| between consecutive step starts.
+    pub period_error: Option<Percentiles>,
+    /// Real time: how late each step started behind its deadline.
+    pub wake_lateness: Option<Percentiles>,
+    /// Real time: steps that had not finished by the next step's deadline.
+    pub overruns: u64,
+}
+
+/// Prints at most this many refusal messages (the rest are only counted).
+const MAX_REFUSALS_LOGGED: u32 = 10;
+/// Heartbeats to the plant before the first sample, this often (wall clock).
+const ANNOUNCE_PERIOD: Duration = Duration::from_millis(100);
+/// Lockstep receive timeout while waiting, to notice signals and timeouts.
+const POLL_PERIOD: Duration = Duration::from_millis(50);
+/// GCS heartbeat period on the autopilot clock [µs] (1 Hz).
+const HEARTBEAT_PERIOD_US: u64 = 1_000_000;
+/// Fault-estimate telemetry period on the autopilot clock [µs] (50 Hz).
+const FAULT_ESTIMATE_PERIOD_US: u64 = 20_000;
+
+struct Flight<'a> {
+    options: &'a Options,
+    pilot: Pilot,
+    link: AutopilotLink,
+    log: Option<FlightLog<File>>,
+    gcs: Option<GcsHub>,
+    mode: ModeColumns,
+    custom_mode: u32,
+    pending_acks: VecDeque<(usize, (u8, u8))>,
+    next_heartbeat_us: u64,
+    next_fault_estimate_us: u64,
+    plant_stopping: bool,
+    refusals_logged: u32,
+    summary: Summary,
+}
+
+impl Flight<'_> {
+    /// Handles one message; returns the state sample if it was one.
+    fn handle(&mut self, msg: AutopilotIn) -> Option<StateSample> {
+        match msg {
+            AutopilotIn::State(s) => return Some(s),
+            AutopilotIn::CommandAck { command, outcome } => {
+                if command == link::gcs::inject_failure_command_id() {
+                    if let Some((link, to)) = self.pending_acks.pop_front()
+                        && let Some(gcs) = &self.gcs
+                    {
+                        gcs.send_inject_ack(link, to, outcome);
+                    }
+                    eprintln!("autopilot: plant answered MAV_CMD_INJECT_FAILURE: {outcome:?}");
+                } else {
+                    eprintln!(
+                        "autopilot: plant sent an ack for {}: {outcome:?}",
+                        link::gcs::command_name(command)
+                    );
+                }
+            }
+            AutopilotIn::PlantStopping => self.plant_stopping = true,
+            AutopilotIn::Refused(e) => {
+                if self.refusals_logged < MAX_REFUSALS_LOGGED {
+                    self.refusals_logged += 1;
+                    eprintln!("autopilot: dropped a sim-link message: {e}");
+                }
+            }
+            AutopilotIn::Sensors(_) | AutopilotIn::Heartbeat | AutopilotIn::Ignored => {}
+        }
+        None
+    }
+
+    fn forward_gcs_commands(&mut self) -> Result<(), LinkError> {
+        let Some(gcs) = &self.gcs else { return Ok(()) };
+        while let Some(GcsIn::InjectFailure {
+            link,
+            from,
+            command,
+        }) = gcs.try_recv()
+        {
+            eprintln!("autopilot: forwarding {command:?} from GCS link {link} to the plant");
+            self.link.send_inject_failure(&command)?;
+            self.pending_acks.push_back((link, from));
+            self.summary.failures_forwarded += 1;
+        }
+        Ok(())
+    }
+
+    fn telemetry(&mut self, t_usec: u64, step: &PilotStep) {
+        let Some(gcs) = &self.gcs else { return };
+        if t_usec >= self.next_heartbeat_us {
+            gcs.send_heartbeat(step.armed, self.custom_mode);
+            self.next_heartbeat_us = t_usec - t_usec % HEARTBEAT_PERIOD_US + HEARTBEAT_PERIOD_US;
+        }
+        if t_usec >= self.next_fault_estimate_us {
+            let df = step.status.df_hat;
+            gcs.send_fault_estimate((t_usec / 1000) as u32, [df[0], df[1], df[2], df[3]]);
+            self.next_fault_estimate_us =
+                t_usec - t_usec % FAULT_ESTIMATE_PERIOD_US + FAULT_ESTIMATE_PERIOD_US;
+        }
+    }
+
+    /// Steps the pilot at autopilot time `t_usec` with `sample`, answers it, logs it.
+    fn control(
+        &mut self,
+        t_usec: u64,
+        sample: &StateSample,
+        lockstep: bool,
+    ) -> anyhow::Result<ActuatorCommand> {
+        let step = self.pilot.step(time_s(t_usec), &sample.state);
+        let command = ActuatorCommand {
+            time_usec: sample.time_usec,
+            controls: step.controls,
+            armed: step.armed,
+            lockstep,
+        };
+        self.link.send_actuators(&command)?;
+        if let Some(log) = &mut self.log {
+            log.write(&step, time_s(sample.time_usec), self.mode)
+                .context("writing the flight log")?;
+        }
+        self.telemetry(t_usec, &step);
+        self.summary.steps += 1;
+        self.summary.sim_time_s = step.t_s;
+        Ok(command)
+    }
+
+    /// Waits for the first state sample, announcing the autopilot on the sim link.
+    fn first_sample(&mut self, shutdown: &Shutdown) -> anyhow::Result<Result<StateSample, Ending>> {
+        let mut announced: Option<Instant> = None;
+        loop {
+            if shutdown.requested() {
+                return Ok(Err(Ending::Signal));
+            }
+            if announced.is_none_or(|t| t.elapsed() >= ANNOUNCE_PERIOD) {
+                self.link.send_heartbeat(true, self.custom_mode)?;
+                announced = Some(Instant::now());
+            }
+            self.forward_gcs_commands()?;
+            match self.link.recv(Wait::For(POLL_PERIOD)) {
+                Err(LinkError::Closed { .. }) => return Ok(Err(Ending::LinkClosed)),
+                Err(e) => return Err(e.into()),
+                Ok(None) => {}
+                Ok(Some(msg)) => {
+                    if let Some(s) = self.handle(msg) {
+                        return Ok(Ok(s));
+                    }
+                    if self.plant_stopping {
+                        return Ok(Err(Ending::PlantStopped));
+                    }
+                }
+            }
+        }
+    }
+
+    fn lockstep(&mut self, shutdown: &Shutdown, end_usec: u64) -> anyhow::Result<Ending> {
+        let dt_usec = 1e6 / self.options.rate_hz;
+        let mut sample = match self.first_sample(shutdown)? {
+            Ok(s) => s,
+            Err(ending) => return Ok(ending),
+        };
+        let start = Instant::now();
+        let mut last_rx = Instant::now();
+        let mut last: Option<ActuatorCommand> = None;
+        let mut reached_end = false;
+        let ending = loop {
+            // The sample just received.
+            match last {
+                Some(c) if sample.time_usec == c.time_usec => {
+                    self.link.send_actuators(&c)?;
+                    self.summary.duplicates += 1;
+                }
+                Some(c) if sample.time_usec < c.time_usec => self.summary.stale += 1,
+                _ => {
+                    if let Some(c) = last
+                        && ((sample.time_usec - c.time_usec) as f64 - dt_usec).abs() > 1.0
+                    {
+                        self.summary.clock_gaps += 1;
+                        eprintln!(
+                            "autopilot: clock gap: sample at {} s follows {} s (period {} µs)",
+                            time_s(sample.time_usec),
+                            time_s(c.time_usec),
+                            dt_usec
+                        );
+                    }
+                    last = Some(self.control(sample.time_usec, &sample, true)?);
+                    reached_end |= sample.time_usec >= end_usec;
+                }
+            }
+            // Wait for the next one.
+            let next = loop {
+                if shutdown.requested() {
+                    break Err(Ending::Signal);
+                }
+                self.forward_gcs_commands()?;
+                match self.link.recv(Wait::For(POLL_PERIOD)) {
+                    Err(LinkError::Closed { .. }) => {
+                        break Err(if reached_end {
+                            Ending::Completed
+                        } else {
+                            Ending::LinkClosed
+                        });
+                    }
+                    Err(e) => return Err(e.into()),
+                    Ok(None) => {
+                        if reached_end && last_rx.elapsed() >= self.options.end_linger {
+                            break Err(Ending::Completed);
+                        }
+                        if last_rx.elapsed() >= self.options.sim_timeout {
+                            break Err(Ending::SimSilent);
+                        }
+                    }
+                    Ok(Some(msg)) => {
+                        last_rx = Instant::now();
+                        if let Some(s) = self.handle(msg) {
+                            break Ok(s);
+                        }
+                        if self.plant_stopping {
+                            break Err(Ending::PlantStopped);
+                        }
+                    }
+                }
+            };
+            match next {
+                Ok(s) => sample = s,
+                Err(ending) => break ending,
+            }
+        };
+        self.summary.wall_s = start.elapsed().as_secs_f64();
+        Ok(ending)
+    }
+
+    fn realtime(&mut self, shutdown: &Shutdown) -> anyhow::Result<Ending> {
+        let mut latest = match self.first_sample(shutdown)? {
+            Ok(s) => s,
+            Err(ending) => return Ok(ending),
+        };
+        let dt_s = 1.0 / self.options.rate_hz;
+        let period = Duration::from_secs_f64(dt_s);
+        let mut period_error = Histogram::new();
+        let mut lateness = Histogram::new();
+        let start = Instant::now();
+        let mut last_rx = start;
+        let mut previous_wake: Option<Instant> = None;
+        let mut k: u64 = 0;
+        let ending = loop {
+            let deadline = start + Duration::from_secs_f64(k as f64 * dt_s);
+            rt::sleep_until(deadline, self.options.spin_margin);
+            let woke = Instant::now();
+            lateness.record(woke.saturating_duration_since(deadline));
+            if let Some(prev) = previous_wake {
+                let actual = woke.saturating_duration_since(prev).as_secs_f64();
+                period_error.record_us((actual - dt_s).abs() * 1e6);
+            }
+            previous_wake = Some(woke);
+            if shutdown.requested() {
+                break Ending::Signal;
+            }
+            loop {
+                match self.link.recv(Wait::Poll) {
+                    Err(LinkError::Closed { .. }) => {
+                        self.plant_stopping = true;
+                        break;
+                    }
+                    Err(e) => return Err(e.into()),
+                    Ok(None) => break,
+                    Ok(Some(msg)) => {
+                        last_rx = Instant::now();
+                        if let Some(s) = self.handle(msg)
+                            && s.time_usec >= latest.time_usec
+                        {
+                            latest = s;
+                        }
+                    }
+                }
+            }
+            if self.plant_stopping {
+                break Ending::PlantStopped;
+            }
+            if last_rx.elapsed() >= self.options.sim_timeout {
+                break Ending::SimSilent;
+            }
+            self.forward_gcs_commands()?;
+            let t_usec = time_usec(k as f64 * dt_s);
+            self.control(t_usec, &latest, false)?;
+            if Instant::now() > deadline + period {
+                self.summary.overruns += 1;
+            }
+            k += 1;
+        };
+        self.summary.wall_s = start.elapsed().as_secs_f64();
+        self.summary.period_error = Some(period_error.percentiles());
+        self.summary.wake_lateness = Some(lateness.percentiles());
+        Ok(ending)
+    }
+}
+
+/// Flies `scenario` as `options` say until the plant stops, the link goes quiet, or a signal.
+pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyhow::Result<Summary> {
+    let mut link = AutopilotLink::open(&options.sim, options.connect_timeout, options.origin)
+        .context("opening the sim link")?;
+    link.transport().set_spin(options.spin);
+    let gcs = if options.gcs.is_empty() {
+        None
+    } else {
+        Some(GcsHub::start(&options.gcs).context("opening the GCS links")?)
+    };
+    let log = match &options.flight_log {
+        Some(path) => {
+            let file =
+                File::create(path).with_context(|| format!("creating {}", path.display()))?;
+            Some(FlightLog::new(file).with_context(|| format!("writing {}", path.display()))?)
+        }
+        None => None,
+    };
+    let mut flight = Flight {
+        options,
+        pilot: Pilot::new(scenario, options.law, options.rate_hz),
+        link,
+        log,
+        gcs,
+        mode: ModeColumns {
+            dobc_en: options.law == Law::Dobc,
+            px4_main_mode: PX4_MAIN_MODE_AUTO,
+            px4_sub_mode: PX4_AUTO_SUB_MODE_MISSION,
+        },
+        custom_mode: px4_custom_mode(PX4_MAIN_MODE_AUTO, PX4_AUTO_SUB_MODE_MISSION),
+        pending_acks: VecDeque::new(),
+        next_heartbeat_us: 0,
+        next_fault_estimate_us: 0,
+        plant_stopping: false,
+        refusals_logged: 0,
+        summary: Summary {
+            ending: Ending::Completed,
+            mode: if options.realtime {
+                "realtime"
+            } else {
+                "lockstep"
+            },
+            law: options.law.name(),
+            steps: 0,
+            sim_time_s: 0.0,
+            wall_s: 0.0,
+            speed: 0.0,
+            duplicates: 0,
+            stale: 0,
+            clock_gaps: 0,
+            refused: 0,
+            link_dropped: 0,
+            failures_forwarded: 0,
+            state_source: None,
+            gcs_dropped: 0,
+            cpu_s: None,
+            period_error: None,
+            wake_lateness: None,
+            overruns: 0,
+        },
+    };
+    let ending = if options.realtime {
+        flight.realtime(shutdown)?
+    } else {
+        flight.lockstep(shutdown, time_usec(scenario.duration_s))?
+    };
+    if let Some(log) = &mut flight.log {
+        log.flush().context("flushing the flight log")?;
+    }
+    let s = &mut flight.summary;
+    s.ending = ending;
+    s.speed = if s.wall_s > 0.0 {
+        s.sim_time_s / s.wall_s
+    } else {
+        0.0
+    };
+    s.refused = flight.link.stats().refused;
+    s.link_dropped = flight.link.link_stats().dropped();
+    s.state_source = flight.link.last_state_source().map(|src| match src {
+        link::StateSource::Odometry => "odometry",
+        link::StateSource::HilStateQuaternion => "hil_state_quaternion",
+    });
+    s.gcs_dropped = flight.gcs.as_ref().map_or(0, GcsHub::dropped);
+    if let Some(gcs) = flight.gcs.take() {
+        gcs.stop();
+    }
+    flight.summary.cpu_s = rt::cpu_time_s();
+    Ok(flight.summary)
+}
