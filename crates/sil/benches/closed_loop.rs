@@ -1,0 +1,75 @@
+//! Closed-loop benchmarks on the paper scenario (issue goal: ≥ 5 million closed-loop steps per
+//! second on one core with the paper plant). Results and commands: docs/performance.md.
+//!
+//! - `closed-loop step`: one [`ClosedLoop::control`] + [`ClosedLoop::advance`], i.e. the truth
+//!   sampled and converted to the paper's coordinates, observer + controller step, and one RK4
+//!   step of the paper plant with the faults evaluated at the stage times.
+//! - its parts: the plant's RK4 step alone, and truth → paper state.
+//! - `paper run 25 s`: a whole 25 001-sample run with logging, as `sil batch` does it.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use dobc::Law;
+use dobc::kinematics::paper_state;
+use scenario::Scenario;
+use sil::{ClosedLoop, run_in_process};
+use std::hint::black_box;
+use std::time::Duration;
+
+fn bench_closed_loop(c: &mut Criterion) {
+    let scenario = Scenario::paper();
+    // Start from the middle of the run (t = 18 s, all three faults active), where every fault
+    // term is evaluated, not from rest.
+    let start_k: u64 = 18_000;
+
+    for law in [Law::Dobc, Law::Backstepping] {
+        let mut cl = ClosedLoop::for_scenario(&scenario, law);
+        for _ in 0..start_k {
+            let r = scenario.reference.eval(cl.time_s());
+            cl.control(&r);
+            cl.advance();
+        }
+        let reference = scenario.reference.eval(cl.time_s());
+        c.bench_function(
+            &format!("closed-loop step, paper plant ({})", law.name()),
+            |b| {
+                b.iter(|| {
+                    let s = cl.control(black_box(&reference));
+                    cl.advance();
+                    black_box(s)
+                })
+            },
+        );
+    }
+
+    let mut plant = scenario.build_plant();
+    for _ in 0..start_k {
+        plant.step(scenario.dt_s, &dobc::Vec4::repeat(4.905));
+    }
+    let force = dobc::Vec4::new(5.1, 4.9, 5.3, 4.8);
+    c.bench_function("paper plant RK4 step (3 faults active)", |b| {
+        b.iter(|| plant.step(black_box(scenario.dt_s), black_box(&force)))
+    });
+    c.bench_function("truth → paper state", |b| {
+        b.iter(|| black_box(paper_state(&black_box(&plant).truth().state)))
+    });
+    c.bench_function("reference eval (paper)", |b| {
+        b.iter(|| black_box(scenario.reference.eval(black_box(18.3))))
+    });
+}
+
+fn bench_paper_run(c: &mut Criterion) {
+    let scenario = Scenario::paper();
+    let mut group = c.benchmark_group("paper run 25 s");
+    group
+        .sample_size(20)
+        .measurement_time(Duration::from_secs(10));
+    for law in [Law::Dobc, Law::Backstepping] {
+        group.bench_function(law.name(), |b| {
+            b.iter(|| black_box(run_in_process(black_box(&scenario), law)))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_closed_loop, bench_paper_run);
+criterion_main!(benches);

@@ -1,0 +1,165 @@
+//! The closed loop in one process, exactly as `shared/spec/paper-scenario.md` defines it.
+//!
+//! At t_k = k dt the controller samples the plant's truth (through the scenario's state noise,
+//! if any), evaluates the reference, and runs one [`Dobc::step`] (observer estimate, eq. (13)
+//! corrected; law, eq. (25); limiting to [0, F_max]; observer advance). The plant is then
+//! integrated over [t_k, t_k + dt] with the limited force held (zero-order hold, RK4 inside the
+//! plant). Samples k = 0 … N are logged; there is no plant step after the last one.
+//!
+//! No heap allocation per step: the sample log is reserved up front (tested in
+//! `tests/no_allocation_in_step.rs`).
+
+use crate::record::{RunRecord, Sample};
+use dobc::kinematics::paper_state;
+use dobc::{Dobc, Gains, Law, Model, Reference, State};
+use plant::Plant;
+use plant::sensors::Sensors;
+use scenario::Scenario;
+use std::time::Instant;
+
+/// A plant, the sensors the controller looks through, and the controller, stepped in lockstep
+/// at a fixed period.
+///
+/// Call [`ClosedLoop::control`] at each sample, then [`ClosedLoop::advance`] to integrate the
+/// plant to the next sample.
+pub struct ClosedLoop {
+    plant: Box<dyn Plant + Send>,
+    sensors: Sensors,
+    controller: Dobc,
+    dt_s: f64,
+    k: u64,
+    /// The true and the observed state at the current sample.
+    true_state: State,
+    seen_state: State,
+}
+
+impl std::fmt::Debug for ClosedLoop {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ClosedLoop")
+            .field("truth", &self.plant.truth())
+            .field("controller", &self.controller)
+            .field("dt_s", &self.dt_s)
+            .field("k", &self.k)
+            .finish()
+    }
+}
+
+impl ClosedLoop {
+    /// A loop around `plant` at period `dt_s`. The controller's observer starts with ΔF̂ = 0 at
+    /// the first state it sees (ẑ(0) = −P(ξ(0)), paper-scenario.md).
+    pub fn new(
+        plant: Box<dyn Plant + Send>,
+        mut sensors: Sensors,
+        model: Model,
+        gains: Gains,
+        law: Law,
+        dt_s: f64,
+    ) -> Self {
+        let truth = plant.truth();
+        let true_state = paper_state(&truth.state);
+        let seen_state = paper_state(&sensors.observe_state(&truth.state));
+        let controller = Dobc::new(model, gains, law, dt_s, &seen_state);
+        Self {
+            plant,
+            sensors,
+            controller,
+            dt_s,
+            k: 0,
+            true_state,
+            seen_state,
+        }
+    }
+
+    /// The loop for `scenario` flown by `law`: the scenario's plant, noise and seed, model,
+    /// gains and period.
+    pub fn for_scenario(scenario: &Scenario, law: Law) -> Self {
+        Self::new(
+            scenario.build_plant(),
+            Sensors::new(scenario.noise, scenario.seed),
+            scenario.model,
+            scenario.gains,
+            law,
+            scenario.dt_s,
+        )
+    }
+
+    /// The current sample time t_k = k dt [s].
+    pub fn time_s(&self) -> f64 {
+        self.k as f64 * self.dt_s
+    }
+
+    /// The control step at the current sample t_k, with the reference at t_k. Returns what was
+    /// logged. Call once per sample, then [`ClosedLoop::advance`].
+    pub fn control(&mut self, reference: &Reference) -> Sample {
+        let t_s = self.time_s();
+        let status = self.controller.step(&self.seen_state, reference);
+        Sample {
+            t_s,
+            state: self.seen_state,
+            true_state: self.true_state,
+            reference: *reference,
+            df_hat_n: status.df_hat,
+            df_true_n: self.plant.faults().delta_f(t_s, &status.force_n),
+            force_n: status.force_n,
+            force_demand_n: status.force_demand_n,
+            saturated: status.saturated,
+            s1: status.s1,
+            s2: status.s2,
+        }
+    }
+
+    /// Integrates the plant over [t_k, t_k + dt] with the last commanded (limited) force held,
+    /// and samples the new truth.
+    pub fn advance(&mut self) {
+        let force_n = self.controller.last().force_n;
+        self.plant.step(self.dt_s, &force_n);
+        self.k += 1;
+        let truth = self.plant.truth();
+        self.true_state = paper_state(&truth.state);
+        self.seen_state = paper_state(&self.sensors.observe_state(&truth.state));
+    }
+
+    /// The plant.
+    pub fn plant(&self) -> &dyn Plant {
+        self.plant.as_ref()
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Dobc {
+        &self.controller
+    }
+}
+
+/// Runs `closed_loop` for samples k = 0 … `steps` with the reference `reference(t_k)`, and
+/// returns the record. The wall time covers the loop and its logging.
+pub fn simulate(
+    mut closed_loop: ClosedLoop,
+    steps: u64,
+    mut reference: impl FnMut(f64) -> Reference,
+) -> RunRecord {
+    let law = closed_loop.controller().law();
+    let mut samples = Vec::with_capacity(usize::try_from(steps).map_or(0, |n| n.saturating_add(1)));
+    let start = Instant::now();
+    for k in 0..=steps {
+        let r = reference(closed_loop.time_s());
+        samples.push(closed_loop.control(&r));
+        if k < steps {
+            closed_loop.advance();
+        }
+    }
+    RunRecord {
+        law,
+        samples,
+        wall_s: start.elapsed().as_secs_f64(),
+    }
+}
+
+/// Runs `scenario` in this process with `law` flying: t_k = k dt for k = 0 … `scenario.steps`.
+pub fn run_in_process(scenario: &Scenario, law: Law) -> RunRecord {
+    let reference = &scenario.reference;
+    simulate(
+        ClosedLoop::for_scenario(scenario, law),
+        scenario.steps,
+        |t| reference.eval(t),
+    )
+}

@@ -1,0 +1,23 @@
+//! # ftquad-sil — scenario runs and their reports
+//!
+//! - [`closed_loop`]: the loop in one process (plant + sensors + [`dobc::Dobc`]), as
+//!   `shared/spec/paper-scenario.md` defines it; [`run_in_process`] gives a [`RunRecord`].
+//! - [`record`]: [`Sample`] and [`RunRecord`], from which the whole report is computed.
+//! - [`metrics`]: the RUN object of `metrics.json` and the pass criteria.
+//! - [`steps_csv`]: per-step logs (write, read, column names shared with the autopilot's
+//!   flight log and the plant's truth log).
+//! - [`plots`]: Figs. 2–4 as PNG.
+//! - [`report`]: [`write_report`], [`print_table`].
+//! - [`batch`]: the `sil batch` subcommand.
+
+pub mod batch;
+pub mod closed_loop;
+pub mod metrics;
+pub mod plots;
+pub mod record;
+pub mod report;
+pub mod steps_csv;
+
+pub use closed_loop::{ClosedLoop, run_in_process, simulate};
+pub use record::{RunRecord, Sample};
+pub use report::{Report, compute_report, format_table, print_table, write_report};

@@ -1,0 +1,68 @@
+//! `sil`: runs ftquad scenarios and writes their reports.
+//!
+//! Each subcommand is one variant of [`Command`] holding its `clap::Args` struct, and one
+//! module of the `sil` library with a `main(&Args) -> anyhow::Result<ExitCode>` entry point
+//! (`sil::batch`). Adding `run` or `up` is one variant and one module each.
+
+use clap::{Parser, Subcommand};
+use scenario::Scenario;
+use std::path::Path;
+use std::process::ExitCode;
+
+/// Where `sil` with no arguments writes the paper scenario's report.
+const DEFAULT_OUT: &str = "out/paper";
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "sil",
+    version,
+    about = "Run ftquad scenarios (DOBC and plain backstepping) and write metrics, logs and plots",
+    long_about = "Run ftquad scenarios (DOBC and plain backstepping) and write metrics, logs and plots.\n\n\
+        With no subcommand, runs the embedded paper scenario (scenarios/paper.toml, built in) \
+        like `sil batch` and writes the report into ./out/paper.\n\n\
+        Exit codes: 0 criteria passed, 2 a pass criterion failed, 1 any other error.\n\
+        Logs go to standard error; set RUST_LOG (e.g. RUST_LOG=debug) to change their level."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run a scenario in this process with both controllers, print the comparison table and
+    /// write the report (metrics.json, per-step CSV, PNG figures) into --out.
+    Batch(sil::batch::BatchArgs),
+}
+
+fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Some(Command::Batch(args)) => sil::batch::main(&args),
+        None => {
+            let scenario = Scenario::paper();
+            tracing::info!(
+                "no subcommand: running the embedded paper scenario into ./{DEFAULT_OUT}"
+            );
+            let report = sil::batch::run_batch(&scenario, Path::new(DEFAULT_OUT))?;
+            Ok(sil::batch::print_outcome(&report))
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,339 @@
+//! The numbers of a run report, computed from a [`RunRecord`]: the RUN object of
+//! `metrics.json` (shape fixed by the cross-crate contract, more keys welcome), and the pass
+//! criteria evaluated on it by dotted path.
+//!
+//! Windows over the logged samples t_k = k dt, k = 0 … N: `pre_fault` is t < first fault
+//! onset, `post_fault` the rest (with no fault, every sample is pre-fault and the post-fault
+//! statistics are `null`). Tracking error e = ξ1 − ξ1d on the true state, angles in degrees,
+//! h in metres. Fault-estimation error ΔF − ΔF̂ per motor.
+
+use crate::record::{RunRecord, Sample};
+use dobc::Vec4;
+use scenario::Criterion;
+use serde::Serialize;
+use serde_json::Value;
+
+/// RMS and largest magnitude of a signal over a window.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Stats {
+    /// Root mean square (NaN, written `null`, over an empty window).
+    pub rms: f64,
+    /// Largest |value| (NaN, written `null`, over an empty window).
+    pub max_abs: f64,
+}
+
+impl Stats {
+    fn of(values: impl Iterator<Item = f64>) -> Self {
+        let (mut n, mut sq, mut max) = (0usize, 0.0, 0.0f64);
+        for v in values {
+            n += 1;
+            sq += v * v;
+            max = max.max(v.abs());
+        }
+        if n == 0 {
+            Self {
+                rms: f64::NAN,
+                max_abs: f64::NAN,
+            }
+        } else {
+            Self {
+                rms: (sq / n as f64).sqrt(),
+                max_abs: max,
+            }
+        }
+    }
+}
+
+/// Per-axis statistics of the tracking error: angles in degrees, h in metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AxisStats {
+    /// Roll error [deg].
+    pub phi_deg: Stats,
+    /// Pitch error [deg].
+    pub theta_deg: Stats,
+    /// Yaw error [deg].
+    pub psi_deg: Stats,
+    /// Altitude error [m].
+    pub h_m: Stats,
+}
+
+/// Per-axis mean tracking error: angles in degrees, h in metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AxisMean {
+    /// Roll [deg].
+    pub phi_deg: f64,
+    /// Pitch [deg].
+    pub theta_deg: f64,
+    /// Yaw [deg].
+    pub psi_deg: f64,
+    /// Altitude [m].
+    pub h_m: f64,
+}
+
+/// Tracking-error statistics over the report's windows.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Tracking {
+    /// t < first fault onset.
+    pub pre_fault: AxisStats,
+    /// t ≥ first fault onset.
+    pub post_fault: AxisStats,
+    /// Mean error over the last 2 s (t ≥ t_end − 2 s).
+    pub final_2s_mean: AxisMean,
+}
+
+/// Per-motor statistics of the fault-estimation error ΔF − ΔF̂ over one window [N].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EstimateStats {
+    /// RMS per motor [N].
+    pub rms_n: [f64; 4],
+    /// Largest |ΔF − ΔF̂| per motor [N].
+    pub max_abs_n: [f64; 4],
+}
+
+/// Fault-estimation error statistics.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FaultEstimate {
+    /// t < first fault onset: the observer's error with no fault (discretisation only).
+    pub pre_fault: EstimateStats,
+    /// t ≥ first fault onset.
+    pub post_fault: EstimateStats,
+}
+
+/// Range of the commanded (limited) rotor forces over the run [N].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ForceRange {
+    /// Smallest commanded force per motor [N].
+    pub min: [f64; 4],
+    /// Largest commanded force per motor [N].
+    pub max: [f64; 4],
+}
+
+/// One failed pass criterion.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CriterionFailure {
+    /// The run it applies to ("dobc", "backstepping").
+    pub controller: String,
+    /// Dotted path into the RUN object.
+    pub metric: String,
+    /// Lower bound, if any.
+    pub min: Option<f64>,
+    /// Upper bound, if any.
+    pub max: Option<f64>,
+    /// The value found (`None` when the path does not lead to a number).
+    pub value: Option<f64>,
+}
+
+impl std::fmt::Display for CriterionFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let bound = match (self.min, self.max) {
+            (Some(lo), Some(hi)) => format!("in [{lo}, {hi}]"),
+            (Some(lo), None) => format!("≥ {lo}"),
+            (None, Some(hi)) => format!("≤ {hi}"),
+            (None, None) => "a number".to_string(),
+        };
+        match self.value {
+            Some(v) => write!(
+                f,
+                "{}: {} = {v}, required {bound}",
+                self.controller, self.metric
+            ),
+            None => write!(
+                f,
+                "{}: {} has no numeric value, required {bound}",
+                self.controller, self.metric
+            ),
+        }
+    }
+}
+
+/// Outcome of the criteria that apply to one run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CriteriaOutcome {
+    /// No criterion failed.
+    pub passed: bool,
+    /// Number of criteria that applied to this run.
+    pub checked: usize,
+    /// The failed ones.
+    pub failures: Vec<CriterionFailure>,
+}
+
+/// Wall-clock performance of the closed loop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Perf {
+    /// Wall time of the loop, logging included [s] (0 for a record read back from a log).
+    pub wall_s: f64,
+    /// Control steps (samples) per second of wall time.
+    pub steps_per_s: f64,
+}
+
+/// The RUN object of `metrics.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunMetrics {
+    /// The law that flew ("dobc", "backstepping").
+    pub law: String,
+    /// Number of logged samples (N + 1).
+    pub samples: usize,
+    /// Tracking errors.
+    pub tracking: Tracking,
+    /// Fault-estimation errors.
+    pub fault_estimate: FaultEstimate,
+    /// Commanded force range.
+    pub force_n: ForceRange,
+    /// Samples at which at least one motor was limited.
+    pub saturated_steps: usize,
+    /// Samples at which each motor was limited.
+    pub saturated_steps_per_motor: [usize; 4],
+    /// Pass criteria that apply to this run.
+    pub criteria: CriteriaOutcome,
+    /// Wall-clock performance.
+    pub perf: Perf,
+}
+
+/// Converts a tracking error (rad, rad, rad, m) to report units (deg, deg, deg, m).
+pub fn to_report_units(e: &Vec4) -> Vec4 {
+    Vec4::new(
+        e[0].to_degrees(),
+        e[1].to_degrees(),
+        e[2].to_degrees(),
+        e[3],
+    )
+}
+
+fn axis_stats<'a>(window: impl Iterator<Item = &'a Sample> + Clone) -> AxisStats {
+    let axis = |i: usize| {
+        Stats::of(
+            window
+                .clone()
+                .map(move |s| to_report_units(&s.tracking_error())[i]),
+        )
+    };
+    AxisStats {
+        phi_deg: axis(0),
+        theta_deg: axis(1),
+        psi_deg: axis(2),
+        h_m: axis(3),
+    }
+}
+
+fn estimate_stats<'a>(window: impl Iterator<Item = &'a Sample> + Clone) -> EstimateStats {
+    let per_motor = |i: usize| Stats::of(window.clone().map(move |s| s.estimate_error_n()[i]));
+    let stats = [0, 1, 2, 3].map(per_motor);
+    EstimateStats {
+        rms_n: stats.map(|s| s.rms),
+        max_abs_n: stats.map(|s| s.max_abs),
+    }
+}
+
+/// Computes the RUN object of `record`, with `fault_onset_s` the end of the pre-fault window
+/// (`None`: no fault) and `dt_s` the sample period. The criteria outcome is left empty
+/// (passed, none checked): see [`evaluate_criteria`].
+pub fn run_metrics(record: &RunRecord, fault_onset_s: Option<f64>, dt_s: f64) -> RunMetrics {
+    let samples = &record.samples;
+    let onset = fault_onset_s.unwrap_or(f64::INFINITY);
+    let pre = samples.iter().filter(|s| s.t_s < onset);
+    let post = samples.iter().filter(|s| s.t_s >= onset);
+
+    // Last 2 s, with half a period of slack so that t_k = k dt rounding cannot drop a sample.
+    let t_end = samples.last().map_or(0.0, |s| s.t_s);
+    let from = t_end - 2.0 - 0.5 * dt_s;
+    let (mut sum, mut n) = (Vec4::zeros(), 0usize);
+    for s in samples.iter().filter(|s| s.t_s >= from) {
+        sum += to_report_units(&s.tracking_error());
+        n += 1;
+    }
+    let mean = if n == 0 {
+        Vec4::repeat(f64::NAN)
+    } else {
+        sum / n as f64
+    };
+
+    let mut force = ForceRange {
+        min: [f64::INFINITY; 4],
+        max: [f64::NEG_INFINITY; 4],
+    };
+    let mut saturated_steps = 0;
+    let mut saturated_steps_per_motor = [0; 4];
+    for s in samples {
+        for (i, count) in saturated_steps_per_motor.iter_mut().enumerate() {
+            force.min[i] = force.min[i].min(s.force_n[i]);
+            force.max[i] = force.max[i].max(s.force_n[i]);
+            *count += usize::from(s.saturated[i]);
+        }
+        saturated_steps += usize::from(s.any_saturated());
+    }
+
+    RunMetrics {
+        law: record.law.name().to_string(),
+        samples: samples.len(),
+        tracking: Tracking {
+            pre_fault: axis_stats(pre.clone()),
+            post_fault: axis_stats(post.clone()),
+            final_2s_mean: AxisMean {
+                phi_deg: mean[0],
+                theta_deg: mean[1],
+                psi_deg: mean[2],
+                h_m: mean[3],
+            },
+        },
+        fault_estimate: FaultEstimate {
+            pre_fault: estimate_stats(pre),
+            post_fault: estimate_stats(post),
+        },
+        force_n: force,
+        saturated_steps,
+        saturated_steps_per_motor,
+        criteria: CriteriaOutcome {
+            passed: true,
+            checked: 0,
+            failures: Vec::new(),
+        },
+        perf: Perf {
+            wall_s: record.wall_s,
+            steps_per_s: record.steps_per_s(),
+        },
+    }
+}
+
+/// The value at a dotted path in a JSON object: object keys by name, array elements by index
+/// (`"tracking.post_fault.h_m.rms"`, `"fault_estimate.post_fault.rms_n.1"`).
+pub fn lookup<'a>(value: &'a Value, path: &str) -> Option<&'a Value> {
+    path.split('.').try_fold(value, |v, key| match v {
+        Value::Object(map) => map.get(key),
+        Value::Array(items) => key.parse::<usize>().ok().and_then(|i| items.get(i)),
+        _ => None,
+    })
+}
+
+/// Evaluates the criteria of `criteria` that apply to `run_json`'s controller (`law`) by
+/// walking its dotted [`Criterion::metric`] path. A path that does not lead to a finite
+/// number fails.
+pub fn evaluate_criteria(
+    run_json: &Value,
+    law: dobc::Law,
+    criteria: &[Criterion],
+) -> CriteriaOutcome {
+    let mut checked = 0;
+    let mut failures = Vec::new();
+    for c in criteria.iter().filter(|c| c.controller == law) {
+        checked += 1;
+        let value = lookup(run_json, &c.metric)
+            .and_then(Value::as_f64)
+            .filter(|v| v.is_finite());
+        let ok =
+            value.is_some_and(|v| c.min.is_none_or(|lo| v >= lo) && c.max.is_none_or(|hi| v <= hi));
+        if !ok {
+            failures.push(CriterionFailure {
+                controller: law.name().to_string(),
+                metric: c.metric.clone(),
+                min: c.min,
+                max: c.max,
+                value,
+            });
+        }
+    }
+    CriteriaOutcome {
+        passed: failures.is_empty(),
+        checked,
+        failures,
+    }
+}

@@ -1,0 +1,197 @@
+//! The `sil` binary as a user meets it: exit codes, what it prints, what it refuses.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn sil(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sil"))
+        .args(args)
+        .current_dir(cwd)
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("sil runs")
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+/// A 3 s hover with one fault at 1 s, and a criterion no run can meet.
+const IMPOSSIBLE: &str = r#"
+name = "impossible"
+
+[vehicle]
+preset = "paper"
+
+[plant]
+model = "paper"
+
+[controller]
+k1 = [2.0, 2.0, 0.1, 2.0]
+k2 = [2.0, 2.0, 0.1, 2.0]
+a = [10.0, 10.0, 10.0, 10.0]
+rate_hz = 500.0
+
+[sim]
+duration_s = 3.0
+
+[initial]
+h_m = 1.0
+
+[reference.phi_rad]
+terms = []
+[reference.theta_rad]
+terms = []
+[reference.psi_rad]
+terms = []
+[reference.h_m]
+terms = [{ amp = 1.0 }]
+
+[[fault]]
+motor = 2
+kind = "offset"
+start_s = 1.0
+ramp_s = 0.5
+bias_n = 1.0
+
+[[criteria]]
+controller = "dobc"
+metric = "tracking.post_fault.h_m.rms"
+min = 1000.0
+
+[[criteria]]
+controller = "backstepping"
+metric = "saturated_steps"
+max = 0
+"#;
+
+#[test]
+fn failing_criteria_exit_2_and_name_metric_bound_and_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("impossible.toml");
+    std::fs::write(&file, IMPOSSIBLE).unwrap();
+    let out = dir.path().join("report");
+    let o = sil(
+        &[
+            "batch",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    let stdout = text(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "stdout:\n{stdout}\nstderr:\n{}",
+        text(&o.stderr)
+    );
+    let line = stdout
+        .lines()
+        .find(|l| l.contains("tracking.post_fault.h_m.rms"))
+        .unwrap_or_else(|| panic!("no failure line:\n{stdout}"));
+    assert!(
+        line.contains("dobc") && line.contains("1000") && line.contains(" = "),
+        "{line}"
+    );
+    // The criterion that holds is not reported.
+    assert!(!stdout.contains("saturated_steps ="), "{stdout}");
+    // The report is still written, with the verdict in it.
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["criteria"]["passed"], false);
+    assert_eq!(
+        m["runs"]["dobc"]["criteria"]["failures"][0]["metric"],
+        "tracking.post_fault.h_m.rms"
+    );
+    assert_eq!(m["runs"]["backstepping"]["criteria"]["passed"], true);
+    assert!(
+        stdout.contains(&out.display().to_string()),
+        "report path printed:\n{stdout}"
+    );
+}
+
+#[test]
+fn a_broken_scenario_is_refused_with_file_and_key_without_panicking() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("broken.toml");
+    std::fs::write(
+        &file,
+        IMPOSSIBLE.replace("k1 = [2.0, 2.0, 0.1, 2.0]", "k1 = [2.0, 2.0, 0.1]"),
+    )
+    .unwrap();
+    let o = sil(
+        &[
+            "batch",
+            file.to_str().unwrap(),
+            "--out",
+            dir.path().join("r").to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    let stderr = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "stderr:\n{stderr}");
+    assert!(
+        stderr.contains("broken.toml") && stderr.contains("controller.k1"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(
+        !dir.path().join("r").exists(),
+        "nothing written for a refused scenario"
+    );
+
+    let o = sil(&["batch", "no-such-file.toml", "--out", "r"], dir.path());
+    let stderr = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("no-such-file.toml") && !stderr.contains("panicked"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn sil_without_arguments_runs_the_paper_scenario_into_out_paper() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = sil(&[], dir.path());
+    let stdout = text(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "stdout:\n{stdout}\nstderr:\n{}",
+        text(&o.stderr)
+    );
+    assert!(
+        stdout.contains("out/paper"),
+        "says where the report is:\n{stdout}"
+    );
+    let m: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("out/paper/metrics.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(m["scenario"], "paper");
+    assert_eq!(m["origin"], scenario::EMBEDDED_PAPER_ORIGIN);
+    for f in [
+        "dobc/steps.csv",
+        "backstepping/steps.csv",
+        "fig2_fault_estimates.png",
+        "fig3_tracking.png",
+        "fig4_forces.png",
+    ] {
+        assert!(dir.path().join("out/paper").join(f).is_file(), "{f}");
+    }
+}
+
+#[test]
+fn help_says_what_no_arguments_do() {
+    let o = sil(&["--help"], Path::new("."));
+    let stdout = text(&o.stdout);
+    assert!(o.status.success());
+    assert!(
+        stdout.contains("paper scenario")
+            && stdout.contains("./out/paper")
+            && stdout.contains("batch"),
+        "{stdout}"
+    );
+}

@@ -1,0 +1,229 @@
+//! What `write_report` leaves in the report directory: `metrics.json` with the contract's
+//! shape, the per-step CSV logs (and that they read back to the same records), and the three
+//! PNG figures.
+
+mod common;
+
+use common::paper;
+use dobc::Law;
+use serde_json::Value;
+use sil::report::{METRICS_FILE, Report, STEPS_FILE};
+use sil::steps_csv::{self, STEPS_COLUMNS};
+use sil::{RunRecord, compute_report, write_report};
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+/// The paper report, written once into a temporary directory.
+fn written() -> &'static (tempfile::TempDir, Report) {
+    static W: OnceLock<(tempfile::TempDir, Report)> = OnceLock::new();
+    W.get_or_init(|| {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let p = paper();
+        let report = write_report(
+            dir.path(),
+            &p.scenario,
+            &[p.dobc.clone(), p.backstepping.clone()],
+        )
+        .expect("report written");
+        (dir, report)
+    })
+}
+
+fn metrics_json() -> Value {
+    let (dir, _) = written();
+    let text = std::fs::read_to_string(dir.path().join(METRICS_FILE)).expect("metrics.json");
+    serde_json::from_str(&text).expect("metrics.json is JSON")
+}
+
+fn number(v: &Value, path: &str) -> f64 {
+    sil::metrics::lookup(v, path)
+        .and_then(Value::as_f64)
+        .unwrap_or_else(|| panic!("`{path}` is not a number in {v}"))
+}
+
+#[test]
+fn metrics_json_has_every_key_of_the_contract() {
+    let m = metrics_json();
+    assert_eq!(m["scenario"], "paper");
+    assert_eq!(number(&m, "dt_s"), 0.001);
+    assert_eq!(number(&m, "t_end_s"), 25.0);
+    assert_eq!(number(&m, "fault_onset_s"), 8.0);
+    let runs = m["runs"].as_object().expect("runs is an object");
+    assert_eq!(runs.keys().collect::<Vec<_>>(), ["backstepping", "dobc"]);
+    for (law, run) in runs {
+        for window in ["pre_fault", "post_fault"] {
+            for axis in ["phi_deg", "theta_deg", "psi_deg", "h_m"] {
+                for stat in ["rms", "max_abs"] {
+                    let v = number(run, &format!("tracking.{window}.{axis}.{stat}"));
+                    assert!(
+                        v.is_finite() && v >= 0.0,
+                        "{law}: tracking.{window}.{axis}.{stat} = {v}"
+                    );
+                }
+            }
+        }
+        for axis in ["phi_deg", "theta_deg", "psi_deg", "h_m"] {
+            number(run, &format!("tracking.final_2s_mean.{axis}"));
+        }
+        for key in [
+            "fault_estimate.post_fault.rms_n",
+            "fault_estimate.post_fault.max_abs_n",
+            "force_n.min",
+            "force_n.max",
+        ] {
+            let arr = sil::metrics::lookup(run, key)
+                .and_then(Value::as_array)
+                .unwrap_or_else(|| panic!("{law}: `{key}` is not an array"));
+            assert_eq!(arr.len(), 4, "{law}: `{key}` has 4 motors");
+            assert!(
+                arr.iter().all(|v| v.as_f64().is_some_and(f64::is_finite)),
+                "{law}: `{key}` = {arr:?}"
+            );
+        }
+        assert!(
+            run["saturated_steps"].is_u64(),
+            "{law}: saturated_steps is a count"
+        );
+        assert!(
+            run["criteria"]["passed"].is_boolean(),
+            "{law}: criteria.passed"
+        );
+        assert!(
+            run["criteria"]["failures"].is_array(),
+            "{law}: criteria.failures"
+        );
+        assert!(
+            number(run, "perf.wall_s") > 0.0 && number(run, "perf.steps_per_s") > 0.0,
+            "{law}: perf"
+        );
+        // Every path a scenario's criteria may name resolves to a finite number.
+        for path in scenario::METRIC_PATHS {
+            assert!(number(run, path).is_finite(), "{law}: `{path}`");
+        }
+    }
+    // The shipped paper criteria pass.
+    assert_eq!(m["criteria"]["passed"], true, "{}", m["criteria"]);
+    assert_eq!(m["runs"]["dobc"]["criteria"]["passed"], true);
+}
+
+#[test]
+fn steps_csv_has_one_si_header_row_and_one_row_per_sample() {
+    let (dir, _) = written();
+    for law in ["dobc", "backstepping"] {
+        let text =
+            std::fs::read_to_string(dir.path().join(law).join(STEPS_FILE)).expect("steps.csv");
+        let mut lines = text.lines();
+        let header = lines.next().expect("header");
+        assert_eq!(header, STEPS_COLUMNS.join(","));
+        for col in [
+            "t_s",
+            "phi_rad",
+            "h_m",
+            "phi_ref_rad",
+            "h_ref_m",
+            "df_hat1_n",
+            "df_true1_n",
+            "f1_n",
+            "sat1",
+            "true_h_m",
+        ] {
+            assert!(header.split(',').any(|c| c == col), "missing column {col}");
+        }
+        assert_eq!(lines.count(), 25_001, "{law}: samples k = 0 ..= 25000");
+    }
+}
+
+#[test]
+fn steps_csv_reads_back_to_the_same_samples_and_report() {
+    let (dir, report) = written();
+    let p = paper();
+    let mut runs = Vec::new();
+    for record in [&p.dobc, &p.backstepping] {
+        let samples =
+            steps_csv::read_steps_file(&dir.path().join(record.law.name()).join(STEPS_FILE))
+                .expect("readable");
+        // Shortest round-trip formatting: bit-identical.
+        assert!(
+            samples == record.samples,
+            "{:?}: samples differ after a CSV round trip",
+            record.law
+        );
+        runs.push(RunRecord {
+            law: record.law,
+            samples,
+            wall_s: record.wall_s,
+        });
+    }
+    let again = compute_report(&p.scenario, &runs).expect("report");
+    assert_eq!(again.runs, report.runs);
+}
+
+#[test]
+fn csv_reader_names_the_line_and_column_of_a_bad_value() {
+    let err = steps_csv::CsvTable::parse("t_s,h_m\n0,1\n0.001,abc\n", "flight.csv").unwrap_err();
+    let msg = format!("{err:#}");
+    assert!(
+        msg.contains("flight.csv") && msg.contains("line 3") && msg.contains("h_m"),
+        "{msg}"
+    );
+    let table = steps_csv::CsvTable::parse("t_s,h_m\n0,1\n", "flight.csv").unwrap();
+    let msg = format!("{:#}", steps_csv::samples_from_table(&table).unwrap_err());
+    assert!(msg.contains("missing column `phi_rad`"), "{msg}");
+}
+
+fn png_size(path: &PathBuf) -> (u32, u32) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(
+        &bytes[..8],
+        b"\x89PNG\r\n\x1a\n",
+        "{} is not a PNG",
+        path.display()
+    );
+    assert_eq!(&bytes[12..16], b"IHDR");
+    let w = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+    let h = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
+    // A blank 1600×1100 image compresses to a few kB; the figures measured 340–430 kB.
+    assert!(
+        bytes.len() > 100_000,
+        "{} is only {} bytes: nothing drawn?",
+        path.display(),
+        bytes.len()
+    );
+    (w, h)
+}
+
+#[test]
+fn the_three_figures_are_non_trivial_pngs() {
+    let (dir, report) = written();
+    for name in sil::plots::FIGURE_FILES {
+        let path = dir.path().join(name);
+        assert!(
+            report.files.contains(&path),
+            "{name} not listed in the report"
+        );
+        assert_eq!(png_size(&path), (1600, 1100), "{name}");
+    }
+}
+
+#[test]
+fn the_table_shows_both_controllers_and_the_verdict() {
+    let (_, report) = written();
+    let table = sil::format_table(report);
+    let header = table.lines().nth(1).unwrap();
+    assert!(
+        header.contains("dobc") && header.contains("backstepping"),
+        "{table}"
+    );
+    for row in [
+        "post-fault RMS e_h [m]",
+        "final 2 s mean e_h [m]",
+        "saturated steps",
+        "criteria",
+    ] {
+        assert!(
+            table.lines().any(|l| l.starts_with(row)),
+            "no row `{row}` in\n{table}"
+        );
+    }
+    assert!(report.run(Law::Dobc).is_some() && report.run(Law::Backstepping).is_some());
+}
