@@ -195,21 +195,21 @@ pub enum Refusal {
 }
 
 impl Refusal {
-    /// A short text for `STATUSTEXT` (≤ 50 bytes), e.g. "arming refused: sim link lost".
+    /// A short text for `STATUSTEXT` (≤ 50 bytes), e.g. "prearm: sim link lost".
     pub fn text(&self) -> Text {
         match *self {
-            Refusal::SimLinkLost => Text::from_str_truncated("arming refused: sim link lost"),
-            Refusal::StateNotFinite => Text::from_str_truncated("arming refused: state not finite"),
+            Refusal::SimLinkLost => Text::from_str_truncated("prearm: sim link lost"),
+            Refusal::StateNotFinite => Text::from_str_truncated("prearm: state not finite"),
             Refusal::NotLanded { climb_rate_m_s } => {
-                Text::format(format_args!("arming refused: not landed ({climb_rate_m_s:.2} m/s)"))
+                Text::format(format_args!("prearm: not landed ({climb_rate_m_s:.2} m/s)"))
             }
             Refusal::TiltTooLarge { tilt_rad, max_rad } => Text::format(format_args!(
-                "arming refused: tilt {:.0} deg > {:.0} deg",
+                "prearm: tilt {:.0} deg > {:.0} deg",
                 tilt_rad.to_degrees(),
                 max_rad.to_degrees()
             )),
-            Refusal::ParamsInvalid(i) => Text::format(format_args!("arming refused: {i}")),
-            Refusal::ArmInLand => Text::from_str_truncated("arming refused: mode AUTO.LAND"),
+            Refusal::ParamsInvalid(i) => Text::format(format_args!("prearm: {i}")),
+            Refusal::ArmInLand => Text::from_str_truncated("prearm: mode is AUTO.LAND"),
             Refusal::NoOffboardStream => Text::from_str_truncated("refused: no offboard setpoint stream"),
             Refusal::NoMission => Text::from_str_truncated("refused: no mission trajectory"),
             Refusal::NotArmed => Text::from_str_truncated("refused: not armed"),

@@ -121,8 +121,8 @@ params! {
         "Fault detector: a motor is flagged when its estimated loss −ΔF̂ᵢ exceeds max(FD_LOSS_FRAC · m g / 4, FD_LOSS_MIN_N) for FD_TRIG_S.";
     FD_LOSS_MIN_N: "N", 0.0, 20.0, 0.3, Float, true, "Fault detector: smallest trigger level in newtons (floor under FD_LOSS_FRAC · hover force).";
     FD_TRIG_S: "s", 0.0, 5.0, 0.1, Float, true, "Fault detector: how long the (filtered) estimate must stay beyond the trigger level.";
-    FD_CLEAR_FRAC: "", 0.0, 0.95, 0.5, Float, true, "Fault detector: a flag clears when the loss is below FD_CLEAR_FRAC × trigger level (hysteresis) ...";
-    FD_CLEAR_S: "s", 0.0, 60.0, 1.0, Float, true, "... for FD_CLEAR_S.";
+    FD_CLEAR_FRAC: "", 0.0, 0.95, 0.5, Float, true, "Fault detector: a flag clears when the (filtered) loss stays below FD_CLEAR_FRAC × the trigger level (hysteresis) for FD_CLEAR_S.";
+    FD_CLEAR_S: "s", 0.0, 60.0, 1.0, Float, true, "Fault detector: how long the loss must stay below the clear level before a flag clears.";
     FD_LPF_HZ: "Hz", 0.0, 500.0, 20.0, Float, true, "Fault detector: first-order low-pass on ΔF̂ before the threshold test (cutoff; 0 = no filter).";
 
     MPC_TILTMAX_AIR: "rad", 0.05, 1.3, 0.6109, Float, true,
@@ -155,9 +155,9 @@ params! {
     COM_ARM_TILT_MAX: "rad", 0.01, 1.0, 0.35, Float, true, "Prearm: largest tilt at which arming is accepted.";
     COM_DISARM_LAND: "s", 0.0, 20.0, 1.0, Float, true, "Disarm this long after touchdown is detected in AUTO.LAND.";
     COM_DISARM_PRFLT: "s", 0.0, 300.0, 10.0, Float, true, "Disarm when armed on the ground without taking off for this long (0 = never).";
-    LNDMC_Z_VEL_MAX: "m/s", 0.01, 5.0, 0.25, Float, true, "Land detector: touchdown needs |climb rate| below this ...";
-    LNDMC_THR_FRAC: "", 0.05, 1.0, 0.5, Float, true, "... and total commanded thrust below this fraction of the weight m g ...";
-    LNDMC_TRIG_S: "s", 0.0, 10.0, 0.5, Float, true, "... for this long (in AUTO.LAND).";
+    LNDMC_Z_VEL_MAX: "m/s", 0.01, 5.0, 0.25, Float, true, "Land detector (AUTO.LAND): touchdown needs |climb rate| below this, total commanded thrust below LNDMC_THR_FRAC · m g, both for LNDMC_TRIG_S. Also the prearm limit on |climb rate|.";
+    LNDMC_THR_FRAC: "", 0.05, 1.0, 0.5, Float, true, "Land detector: total commanded thrust below this fraction of the weight m g counts as touched down.";
+    LNDMC_TRIG_S: "s", 0.0, 10.0, 0.5, Float, true, "Land detector: how long both touchdown conditions must hold.";
     LNDMC_ALT_GND: "m", 0.01, 10.0, 0.2, Float, true, "Land detector: an armed vehicle counts as in the air once it is this far above home.";
 }
 
