@@ -11,8 +11,8 @@
 //! - **detected** when `loss > max(FD_LOSS_FRAC · m g/4, FD_LOSS_MIN_N)` has held for
 //!   `FD_TRIG_S`;
 //! - **cleared** when `loss < FD_CLEAR_FRAC · that level` has held for `FD_CLEAR_S`;
-//! - while flagged, a **changed** report follows when the estimate has moved by more than a
-//!   quarter (and half the trigger level) since the last report, at most every 0.5 s, so the
+//! - while flagged, a **changed** report follows when the estimate has moved by more than 15 %
+//!   (and a quarter of the trigger level) since the last report, at most every 0.5 s, so the
 //!   ground station sees the converged size of the loss, not only its first crossing.
 //!
 //! Events become `STATUSTEXT` ([`DetectorEvent::notice`]: "motor 2: thrust loss 30 % (2.1 N)")
@@ -252,7 +252,7 @@ impl FaultDetector {
             } else {
                 self.below_since_s[i] = None;
                 let moved = (loss - self.reported_n[i]).abs();
-                if moved > (0.25 * self.reported_n[i].abs()).max(0.5 * p.trigger_n)
+                if moved > (0.15 * self.reported_n[i].abs()).max(0.25 * p.trigger_n)
                     && time_s - self.reported_at_s[i] >= CHANGE_REPORT_MIN_S
                 {
                     self.reported_n[i] = loss;

@@ -123,7 +123,7 @@ params! {
     FD_TRIG_S: "s", 0.0, 5.0, 0.1, Float, true, "Fault detector: how long the (filtered) estimate must stay beyond the trigger level.";
     FD_CLEAR_FRAC: "", 0.0, 0.95, 0.5, Float, true, "Fault detector: a flag clears when the (filtered) loss stays below FD_CLEAR_FRAC × the trigger level (hysteresis) for FD_CLEAR_S.";
     FD_CLEAR_S: "s", 0.0, 60.0, 1.0, Float, true, "Fault detector: how long the loss must stay below the clear level before a flag clears.";
-    FD_LPF_HZ: "Hz", 0.0, 500.0, 20.0, Float, true, "Fault detector: first-order low-pass on ΔF̂ before the threshold test (cutoff; 0 = no filter).";
+    FD_LPF_HZ: "Hz", 0.0, 500.0, 5.0, Float, true, "Fault detector: first-order low-pass on ΔF̂ before the threshold test (cutoff; 0 = no filter). 5 Hz keeps the estimate noise of a realistic state estimate at a third of the trigger level (docs/fault-detection.md).";
 
     MPC_TILTMAX_AIR: "rad", 0.05, 1.3, 0.6109, Float, true,
         "Envelope: largest roll, pitch and combined tilt acos(cos φ cos θ) a setpoint may ask for (radians; PX4 uses degrees). Larger setpoints are clamped.";

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{DT, Sim};
+use common::{DT, Sim, paper_reference};
 use dobc::{Reference, State, Vec4, Vehicle};
 use fcs::modes::{Command, Failsafe, FlightControl, FlightMode, Inputs, LandedState, Refusal, Setpoint};
 use fcs::params::{Param, ParamStore};
@@ -285,22 +285,6 @@ fn sim_link_loss_is_reported_and_blocks_arming() {
     sim.step();
     assert!(sim.has_notice("sim link back"));
     sim.fc.command(Command::Arm, sim.time_s(), &sim.state(), true, &sim.params).unwrap();
-}
-
-/// The paper's references, exactly (shared/spec/paper-scenario.md).
-pub fn paper_reference(t: f64) -> Reference {
-    use dobc::kinematics::smoothstep5;
-    let (s, ds, dds) = smoothstep5(t / 5.0);
-    let (w, dw, ddw) = smoothstep5((t - 5.0) / 2.0);
-    let (sn, cs) = (0.5 * (t - 5.0)).sin_cos();
-    let h = 5.0 * s + 0.5 * sn * w;
-    let dh = ds + 0.25 * cs * w + 0.25 * sn * dw;
-    let ddh = dds / 5.0 - 0.125 * sn * w + 0.25 * cs * dw + 0.125 * sn * ddw;
-    Reference {
-        pos: Vec4::new(0.1 * (0.5 * t).sin(), 0.05 * (1.0 - (0.5 * t).cos()), 0.05 * (1.0 - (0.25 * t).cos()), h),
-        vel: Vec4::new(0.05 * (0.5 * t).cos(), 0.025 * (0.5 * t).sin(), 0.0125 * (0.25 * t).sin(), dh),
-        acc: Vec4::new(-0.025 * (0.5 * t).sin(), 0.0125 * (0.5 * t).cos(), 0.003125 * (0.25 * t).cos(), ddh),
-    }
 }
 
 #[test]

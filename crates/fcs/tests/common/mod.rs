@@ -7,8 +7,10 @@ use dobc::{Dobc, Model, Reference, State, StepStatus, Vec4, Vehicle};
 use fcs::detector::{DetectorEvent, DetectorParams, FaultDetector};
 use fcs::modes::{FlightControl, Inputs, Outputs};
 use fcs::params::ParamStore;
+
 use fcs::text::Notice;
-use plant::{FaultSchedule, PaperPlant, Plant, RigidBody, RigidBodyOptions};
+use plant::sensors::{SensorNoise, Sensors};
+use plant::{FaultEvent, FaultKind, FaultSchedule, PaperPlant, Plant, RigidBody, RigidBodyOptions};
 
 pub const DT: f64 = 1e-3;
 
@@ -27,6 +29,7 @@ pub struct Sim {
     pub sim_link_alive: bool,
     pub gcs_silence_s: Option<f64>,
     pub k: u64,
+    pub sensors: Option<Sensors>,
 }
 
 impl Sim {
@@ -77,6 +80,7 @@ impl Sim {
             sim_link_alive: true,
             gcs_silence_s: None,
             k: 0,
+            sensors: None,
         }
     }
 
@@ -84,8 +88,18 @@ impl Sim {
         self.k as f64 * DT
     }
 
+    /// The true state in the paper's coordinates.
     pub fn state(&self) -> State {
         paper_state(&self.plant.truth().state)
+    }
+
+    /// What the controller sees: the truth through the noise model, if any.
+    pub fn measured_state(&mut self) -> State {
+        let truth = self.plant.truth().state;
+        match &mut self.sensors {
+            Some(s) => paper_state(&s.observe_state(&truth)),
+            None => paper_state(&truth),
+        }
     }
 
     /// One control step then one plant step; `mission` is evaluated at the mission time.
@@ -131,7 +145,7 @@ impl Sim {
     }
 
     pub fn step(&mut self) -> Outputs {
-        let s = self.state();
+        let s = self.measured_state();
         self.step_with(s, None)
     }
 
@@ -147,4 +161,198 @@ impl Sim {
     pub fn has_notice(&self, text: &str) -> bool {
         self.notices.iter().any(|n| n.text.as_str().contains(text))
     }
+}
+
+/// The paper's references, exactly (shared/spec/paper-scenario.md).
+pub fn paper_reference(t: f64) -> Reference {
+    use dobc::kinematics::smoothstep5;
+    let (s, ds, dds) = smoothstep5(t / 5.0);
+    let (w, dw, ddw) = smoothstep5((t - 5.0) / 2.0);
+    let (sn, cs) = (0.5 * (t - 5.0)).sin_cos();
+    let h = 5.0 * s + 0.5 * sn * w;
+    let dh = ds + 0.25 * cs * w + 0.25 * sn * dw;
+    let ddh = dds / 5.0 - 0.125 * sn * w + 0.25 * cs * dw + 0.125 * sn * ddw;
+    Reference {
+        pos: Vec4::new(0.1 * (0.5 * t).sin(), 0.05 * (1.0 - (0.5 * t).cos()), 0.05 * (1.0 - (0.25 * t).cos()), h),
+        vel: Vec4::new(0.05 * (0.5 * t).cos(), 0.025 * (0.5 * t).sin(), 0.0125 * (0.25 * t).sin(), dh),
+        acc: Vec4::new(-0.025 * (0.5 * t).sin(), 0.0125 * (0.5 * t).cos(), 0.003125 * (0.25 * t).cos(), ddh),
+    }
+}
+
+/// Which plant a measurement flies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlantKind {
+    /// The paper's model, eq. (1)/(7).
+    Paper,
+    /// The 6-DoF rigid body, free flight (no ground), instantaneous motors.
+    Rigid,
+    /// The rigid body with a 20 ms first-order motor lag.
+    RigidLag,
+}
+
+impl PlantKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            PlantKind::Paper => "paper",
+            PlantKind::Rigid => "rigid body",
+            PlantKind::RigidLag => "rigid body, 20 ms motor lag",
+        }
+    }
+}
+
+/// Noise on the state the controller sees (ODOMETRY), a moderate IMU/estimator level.
+pub fn moderate_noise() -> SensorNoise {
+    SensorNoise {
+        attitude_std_rad: 1e-3,
+        rate_std_rad_s: 2e-3,
+        altitude_std_m: 5e-3,
+        climb_rate_std_m_s: 1e-2,
+        ..SensorNoise::default()
+    }
+}
+
+/// Parameter overrides for measurements, from `FTQUAD_FD="NAME=value,NAME=value"`.
+pub fn overrides(p: &mut ParamStore) {
+    if let Ok(spec) = std::env::var("FTQUAD_FD") {
+        for kv in spec.split(',').filter(|s| !s.is_empty()) {
+            let (k, v) = kv.split_once('=').expect("NAME=value");
+            p.set(k, v.parse().expect("number")).expect("valid parameter");
+        }
+    }
+}
+
+fn sim_for(kind: PlantKind, initial: &State, faults: FaultSchedule) -> Sim {
+    let vehicle = Vehicle::paper();
+    let plant: Box<dyn Plant> = match kind {
+        PlantKind::Paper => Box::new(PaperPlant::new(Model::new(vehicle).unwrap(), *initial, faults)),
+        PlantKind::Rigid | PlantKind::RigidLag => {
+            let options = RigidBodyOptions {
+                ground_contact: false,
+                motor_time_constant_s: if kind == PlantKind::RigidLag { 0.02 } else { 0.0 },
+                ..RigidBodyOptions::default()
+            };
+            Box::new(RigidBody::new(vehicle, rigid_state(initial, [0.0, 0.0], [0.0, 0.0]), faults, options))
+        }
+    };
+    let mut sim = Sim::with(plant, vehicle, false);
+    sim.params.set("COM_DISARM_PRFLT", 0.0).unwrap();
+    overrides(&mut sim.params);
+    sim
+}
+
+/// One fault-detection measurement.
+#[derive(Debug, Clone, Copy)]
+pub struct Detection {
+    /// The faulted motor (0-based).
+    pub motor: usize,
+    /// Fraction of the commanded force lost.
+    pub fraction: f64,
+    /// Ramp-in time (0 = abrupt) [s].
+    pub ramp_s: f64,
+    /// First motor flagged, and when (after onset) [s].
+    pub first: Option<(usize, f64)>,
+    /// Time after onset at which the true loss first exceeded the trigger level [s].
+    pub true_crossing_s: Option<f64>,
+    /// Any other motor flagged during the run.
+    pub wrong_motor_flagged: bool,
+    /// The size reported at detection [N] and as a fraction.
+    pub reported_at_detection: (f64, f64),
+    /// The last size reported (Detected or Changed) [N], fraction, and the true loss then [N].
+    pub reported_last: (f64, f64, f64),
+}
+
+pub const ONSET_S: f64 = 2.0;
+
+/// Hover at 5 m in hold; at ONSET_S, `motor` loses `fraction` of its commanded force, ramped
+/// over `ramp_s`; run until ONSET_S + ramp_s + 3 s.
+pub fn measure_detection(kind: PlantKind, motor: usize, fraction: f64, ramp_s: f64, noise: Option<(SensorNoise, u64)>) -> Detection {
+    let s0 = State::new(Vec4::new(0.0, 0.0, 0.0, 5.0), Vec4::zeros());
+    let faults = FaultSchedule::new(vec![FaultEvent { motor, start_s: ONSET_S, ramp_s, end_s: None, kind: FaultKind::Partial { fraction } }]);
+    let mut sim = sim_for(kind, &s0, faults);
+    sim.sensors = noise.map(|(n, seed)| Sensors::new(n, seed));
+    sim.fc.command(fcs::modes::Command::Arm, 0.0, &s0, true, &sim.params).unwrap();
+    let trigger = DetectorParams::from_params(&sim.params, vehicle_hover()).trigger_n;
+    let mut d = Detection {
+        motor,
+        fraction,
+        ramp_s,
+        first: None,
+        true_crossing_s: None,
+        wrong_motor_flagged: false,
+        reported_at_detection: (0.0, 0.0),
+        reported_last: (0.0, 0.0, 0.0),
+    };
+    let n = ((ONSET_S + ramp_s + 3.0) / DT).round() as u64;
+    let mut seen = 0;
+    for _ in 0..n {
+        sim.step();
+        let t = sim.time_s();
+        let true_loss = -sim.plant.truth().delta_f_n[motor];
+        if d.true_crossing_s.is_none() && true_loss > trigger {
+            d.true_crossing_s = Some(t - ONSET_S);
+        }
+        for e in &sim.events[seen..] {
+            match *e {
+                DetectorEvent::Detected { motor_index, time_s, loss_n, loss_frac } => {
+                    if d.first.is_none() {
+                        d.first = Some((motor_index, time_s - ONSET_S));
+                        d.reported_at_detection = (loss_n, loss_frac);
+                    }
+                    if motor_index != motor {
+                        d.wrong_motor_flagged = true;
+                    } else {
+                        d.reported_last = (loss_n, loss_frac, true_loss);
+                    }
+                }
+                DetectorEvent::Changed { motor_index, loss_n, loss_frac, .. } if motor_index == motor => {
+                    d.reported_last = (loss_n, loss_frac, true_loss);
+                }
+                DetectorEvent::Changed { .. } => {}
+                DetectorEvent::Cleared { .. } => {}
+            }
+        }
+        seen = sim.events.len();
+    }
+    d
+}
+
+fn vehicle_hover() -> f64 {
+    Vehicle::paper().hover_force_n()
+}
+
+/// A healthy flight along the paper's references (mission mode) for `seconds`.
+#[derive(Debug, Clone, Copy)]
+pub struct FalseAlarms {
+    /// Detections (all false).
+    pub detections: usize,
+    /// Largest filtered loss seen on any motor [N] (the trigger is 0.39 N by default).
+    pub max_loss_n: f64,
+    /// Largest |altitude error| [m] (shows the loop flew the references).
+    pub max_alt_err_m: f64,
+    /// RMS of the filtered loss estimate over all motors [N].
+    pub rms_loss_n: f64,
+}
+
+pub fn false_alarm_run(kind: PlantKind, seconds: f64, noise: Option<(SensorNoise, u64)>) -> FalseAlarms {
+    let s0 = State::default();
+    let mut sim = sim_for(kind, &s0, FaultSchedule::default());
+    sim.sensors = noise.map(|(n, seed)| Sensors::new(n, seed));
+    sim.fc = FlightControl::new_mission_armed(&sim.vehicle, &s0, 0.0);
+    let traj: &dyn Fn(f64) -> Reference = &paper_reference;
+    let n = (seconds / DT).round() as u64;
+    let mut r = FalseAlarms { detections: 0, max_loss_n: 0.0, max_alt_err_m: 0.0, rms_loss_n: 0.0 };
+    let (mut sum2, mut count) = (0.0, 0.0);
+    for _ in 0..n {
+        let s = sim.measured_state();
+        let out = sim.step_with(s, Some(traj));
+        if sim.time_s() > 0.5 {
+            r.max_loss_n = r.max_loss_n.max(sim.det.loss_n().max());
+            sum2 += sim.det.loss_n().norm_squared() / 4.0;
+            count += 1.0;
+        }
+        r.max_alt_err_m = r.max_alt_err_m.max((sim.state().xi1[3] - out.reference.pos[3]).abs());
+    }
+    r.rms_loss_n = (sum2 / count).sqrt();
+    r.detections = sim.events.iter().filter(|e| matches!(e, DetectorEvent::Detected { .. })).count();
+    r
 }

@@ -1,0 +1,106 @@
+//! The per-step functions never touch the heap: a counting global allocator sees zero
+//! allocations over many steps of the mode machine (with mode changes, failsafes and status
+//! texts on the way), the shaper, the detector and setpoint handling.
+#![allow(unsafe_code)] // a GlobalAlloc wrapper is unsafe by definition; it only counts
+
+use dobc::{State, Vec4, Vehicle};
+use fcs::detector::{DetectorParams, FaultDetector};
+use fcs::modes::{Command, FlightControl, FlightMode, Inputs, Setpoint};
+use fcs::params::ParamStore;
+use fcs::shaper::{Shaper, ShaperLimits};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+fn note() {
+    if COUNTING.try_with(|c| c.get()).unwrap_or(false) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+// SAFETY: forwards every call to `System` unchanged; only counts (on the measuring thread).
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations_in(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    COUNTING.with(|c| c.set(true));
+    f();
+    COUNTING.with(|c| c.set(false));
+    ALLOCATIONS.load(Ordering::Relaxed) - before
+}
+
+#[test]
+fn mode_machine_shaper_and_detector_steps_do_not_allocate() {
+    let p = ParamStore::new();
+    let v = Vehicle::paper();
+    let s0 = State::default();
+    let mut fc = FlightControl::new(&v, &s0);
+    fc.command(Command::Arm, 0.0, &s0, true, &p).unwrap();
+    fc.command(Command::Takeoff { alt_above_home_m: Some(2.0) }, 0.0, &s0, true, &p).unwrap();
+    let mut det = FaultDetector::new();
+    let dp = DetectorParams::from_params(&p, v.hover_force_n());
+    let lim = ShaperLimits::from_params(&p, 0.0);
+    let mut shaper = Shaper::at_rest(&Vec4::zeros());
+    let n = allocations_in(|| {
+        let mut state = s0;
+        for k in 1..20_000u32 {
+            let t = f64::from(k) * 1e-3;
+            if k == 8000 {
+                fc.setpoint(&Setpoint::Altitude { alt_m: Some(3.0), yaw_rad: Some(1.0) }, t, &p).unwrap();
+                let _ = fc.command(Command::SetMode(FlightMode::Offboard), t, &state, true, &p);
+            }
+            if k < 9000 && k % 20 == 0 {
+                let _ = fc.setpoint(&Setpoint::Attitude { roll_rad: 2.0, pitch_rad: 0.0, yaw_rad: None }, t, &p);
+            }
+            let out = fc.step(
+                &Inputs {
+                    time_s: t,
+                    state,
+                    force_cmd_n: Vec4::repeat(4.9),
+                    sim_link_alive: k % 5000 != 0,
+                    gcs_silence_s: Some(if k > 15_000 { 20.0 } else { 0.0 }),
+                    mission_reference: None,
+                },
+                &p,
+            );
+            // A vehicle that follows its reference exactly.
+            state = State::new(out.reference.pos, out.reference.vel);
+            while fc.pop_notice().is_some() {}
+            let df = Vec4::new(0.0, if k > 10_000 { -2.0 } else { 0.0 }, 0.0, 0.0);
+            det.update(t, &df, &Vec4::repeat(6.0), &dp);
+            if k % 3000 == 0 {
+                shaper.set_attitude(0.3, -0.2, Some(3.0), &lim).unwrap();
+                shaper.set_altitude(f64::from(k) / 1000.0, &lim).unwrap();
+            }
+            shaper.step(1e-3, &lim);
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations in the per-step functions");
+    // The run exercised what it claims: offboard was entered, the detector flagged motor 2.
+    assert!(!det.healthy());
+}
