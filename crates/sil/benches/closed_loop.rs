@@ -8,8 +8,9 @@
 //! - `paper run 25 s`: a whole 25 001-sample run with logging, as `sil batch` does it.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use dobc::Law;
 use dobc::kinematics::paper_state;
+use dobc::{Dobc, Law};
+use plant::{PaperPlant, Plant};
 use scenario::Scenario;
 use sil::{ClosedLoop, run_in_process};
 use std::hint::black_box;
@@ -36,6 +37,35 @@ fn bench_closed_loop(c: &mut Criterion) {
                     let s = cl.control(black_box(&reference));
                     cl.advance();
                     black_box(s)
+                })
+            },
+        );
+    }
+
+    // The core of the loop without the sim-link view: the paper plant's own state fed straight
+    // to the controller (no truth → RigidState → paper-state round trip, no log record).
+    {
+        let mut plant = PaperPlant::new(scenario.model, scenario.initial, scenario.faults.clone());
+        let mut ctl = Dobc::new(
+            scenario.model,
+            scenario.gains,
+            Law::Dobc,
+            scenario.dt_s,
+            &scenario.initial,
+        );
+        for k in 0..start_k {
+            let r = scenario.reference.eval(scenario.time_of_step(k));
+            let f = ctl.step(plant.state(), &r).force_n;
+            plant.step(scenario.dt_s, &f);
+        }
+        let reference = scenario.reference.eval(plant.time_s());
+        c.bench_function(
+            "core step: paper plant RK4 + observer + controller (dobc)",
+            |b| {
+                b.iter(|| {
+                    let status = ctl.step(plant.state(), black_box(&reference));
+                    plant.step(black_box(scenario.dt_s), &status.force_n);
+                    black_box(status.force_n)
                 })
             },
         );

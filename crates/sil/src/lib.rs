@@ -9,6 +9,7 @@
 //! - [`plots`]: Figs. 2–4 as PNG.
 //! - [`report`]: [`write_report`], [`print_table`].
 //! - [`batch`]: the `sil batch` subcommand.
+//! - [`run`]: the `sil run` subcommand (plant-sim + autopilot as two processes).
 
 pub mod batch;
 pub mod closed_loop;
@@ -16,6 +17,7 @@ pub mod metrics;
 pub mod plots;
 pub mod record;
 pub mod report;
+pub mod run;
 pub mod steps_csv;
 
 pub use closed_loop::{ClosedLoop, run_in_process, simulate};

@@ -18,8 +18,8 @@ const DEFAULT_OUT: &str = "out/paper";
     version,
     about = "Run ftquad scenarios (DOBC and plain backstepping) and write metrics, logs and plots",
     long_about = "Run ftquad scenarios (DOBC and plain backstepping) and write metrics, logs and plots.\n\n\
-        With no subcommand, runs the embedded paper scenario (scenarios/paper.toml, built in) \
-        like `sil batch` and writes the report into ./out/paper.\n\n\
+        With no subcommand, flies the embedded paper scenario (scenarios/paper.toml, built in) \
+        like `sil run` (plant-sim + autopilot in lockstep) and writes the report into ./out/paper.\n\n\
         Exit codes: 0 criteria passed, 2 a pass criterion failed, 1 any other error.\n\
         Logs go to standard error; set RUST_LOG (e.g. RUST_LOG=debug) to change their level."
 )]
@@ -33,18 +33,23 @@ enum Command {
     /// Run a scenario in this process with both controllers, print the comparison table and
     /// write the report (metrics.json, per-step CSV, PNG figures) into --out.
     Batch(sil::batch::BatchArgs),
+    /// Fly a scenario through the two processes, plant-sim and autopilot, over MAVLink in
+    /// lockstep (or --realtime), once per controller, and write the same report as `batch`
+    /// plus each run's flight.csv and truth.csv into --out.
+    Run(sil::run::RunArgs),
 }
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Some(Command::Batch(args)) => sil::batch::main(&args),
+        Some(Command::Run(args)) => sil::run::main(&args),
         None => {
             let scenario = Scenario::paper();
             tracing::info!(
-                "no subcommand: running the embedded paper scenario into ./{DEFAULT_OUT}"
+                "no subcommand: flying the embedded paper scenario through plant-sim + autopilot into ./{DEFAULT_OUT}"
             );
-            let report = sil::batch::run_batch(&scenario, Path::new(DEFAULT_OUT))?;
-            Ok(sil::batch::print_outcome(&report))
+            let options = sil::run::FlightOptions::lockstep(&scenario);
+            sil::run::run_and_report(&scenario, None, Path::new(DEFAULT_OUT), &options, false)
         }
     }
 }

@@ -259,6 +259,44 @@ impl CsvTable {
     }
 }
 
+/// Joins a flight log and a truth log row by row on `t_s`: each flight row is matched with the
+/// truth row whose `t_s` is within `tolerance_s` of its own (both files in time order), and the
+/// result has the flight columns followed by the truth columns that the flight log does not
+/// have. A flight row without a truth row is an error naming its time (in lockstep every control
+/// step answers one physics sample); truth rows without a flight row are skipped.
+pub fn join_on_time(
+    flight: &CsvTable,
+    truth: &CsvTable,
+    tolerance_s: f64,
+) -> anyhow::Result<CsvTable> {
+    let [tf] = flight.columns([TIME_COLUMN]).context("flight log")?;
+    let [tt] = truth.columns([TIME_COLUMN]).context("truth log")?;
+    let extra: Vec<usize> = (0..truth.names.len())
+        .filter(|&c| flight.column(&truth.names[c]).is_none())
+        .collect();
+    let mut names = flight.names.clone();
+    names.extend(extra.iter().map(|&c| truth.names[c].clone()));
+    let mut rows = Vec::with_capacity(flight.rows.len());
+    let mut j = 0;
+    for row in &flight.rows {
+        let t = row[tf];
+        while j < truth.rows.len() && truth.rows[j][tt] < t - tolerance_s {
+            j += 1;
+        }
+        let Some(other) = truth
+            .rows
+            .get(j)
+            .filter(|r| (r[tt] - t).abs() <= tolerance_s)
+        else {
+            bail!("no truth row within {tolerance_s} s of the flight row at t_s = {t}");
+        };
+        let mut joined = row.clone();
+        joined.extend(extra.iter().map(|&c| other[c]));
+        rows.push(joined);
+    }
+    Ok(CsvTable { names, rows })
+}
+
 /// Samples from a table with (at least) the columns of [`STEPS_COLUMNS`], e.g. a `steps.csv`
 /// or a flight log joined with a truth log on `t_s`.
 pub fn samples_from_table(table: &CsvTable) -> anyhow::Result<Vec<Sample>> {

@@ -227,3 +227,41 @@ fn the_table_shows_both_controllers_and_the_verdict() {
     }
     assert!(report.run(Law::Dobc).is_some() && report.run(Law::Backstepping).is_some());
 }
+
+#[test]
+fn a_flight_log_joined_with_a_truth_log_gives_the_steps_samples() {
+    // Split a steps.csv into the autopilot's and the plant's halves (with an extra column
+    // each, as the real logs have), shift the truth times by a rounding error, join them back.
+    let p = paper();
+    let mut full = Vec::new();
+    steps_csv::write_steps(&mut full, &p.dobc.samples[..500]).unwrap();
+    let table =
+        steps_csv::CsvTable::parse(std::str::from_utf8(&full).unwrap(), "steps.csv").unwrap();
+    let pick = |names: &[&str], extra: &str, dt: f64| {
+        let cols: Vec<usize> = names.iter().map(|n| table.column(n).unwrap()).collect();
+        let mut names: Vec<String> = names.iter().map(|n| n.to_string()).collect();
+        names.push(extra.to_string());
+        let rows = table
+            .rows
+            .iter()
+            .map(|r| {
+                let mut row: Vec<f64> = cols.iter().map(|&c| r[c]).collect();
+                row[0] += dt;
+                row.push(1.0);
+                row
+            })
+            .collect();
+        steps_csv::CsvTable { names, rows }
+    };
+    let flight = pick(steps_csv::FLIGHT_COLUMNS, "mode", 0.0);
+    let mut truth = pick(steps_csv::TRUTH_COLUMNS, "on_ground", 1e-12);
+    truth.rows.insert(0, vec![-0.001; truth.names.len()]); // a physics sample before the first control step
+    let joined = steps_csv::join_on_time(&flight, &truth, 1e-7).unwrap();
+    let samples = steps_csv::samples_from_table(&joined).unwrap();
+    assert!(samples == p.dobc.samples[..500], "joined samples differ");
+    assert!(joined.column("mode").is_some() && joined.column("on_ground").is_some());
+
+    truth.rows.remove(100);
+    let err = steps_csv::join_on_time(&flight, &truth, 1e-7).unwrap_err();
+    assert!(format!("{err}").contains("t_s = 0.099"), "{err}");
+}

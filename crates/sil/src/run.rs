@@ -1,0 +1,615 @@
+//! `sil run SCENARIO --out DIR`: flies a scenario through the two processes, `plant-sim` and
+//! `autopilot`, over the MAVLink sim link on free loopback ports, once per controller (DOBC,
+//! then plain backstepping via `--dobc-en`), and writes the same report as `sil batch`
+//! (`metrics.json`, per-run `steps.csv`, figures, table) plus each process's own log:
+//!
+//! ```text
+//! DIR/<law>/flight.csv        the autopilot's per-step flight log
+//! DIR/<law>/truth.csv         plant-sim's per-step truth log
+//! DIR/<law>/plant-sim.json    plant-sim's run summary (speed, resends, drops, CPU)
+//! DIR/<law>/autopilot.json    the autopilot's run summary (duplicates, gaps, drops, CPU, jitter)
+//! DIR/<law>/plant-sim.log     their standard error
+//! DIR/<law>/autopilot.log
+//! ```
+//!
+//! The report's samples are the two logs joined on sim time (`t_s`; in `--realtime`, the
+//! flight row's `state_t_s`, the sample it used). Only the report sees both logs: the
+//! autopilot never reads the plant's faults.
+//!
+//! Processes are always stopped: each child is held by a guard that kills it (by PID) and
+//! reaps it when dropped, on success, error, timeout or panic.
+//!
+//! The binaries are looked up in `$FTQUAD_BIN_DIR` if set, else next to the `sil` executable
+//! (the same cargo target directory).
+
+use crate::batch::{LAWS, print_outcome};
+use crate::record::{RunRecord, Sample};
+use crate::report::{self, Report};
+use crate::steps_csv::{CsvTable, TIME_COLUMN, samples_from_table};
+use anyhow::{Context, bail};
+use dobc::Law;
+use scenario::Scenario;
+use std::collections::HashMap;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode, Stdio};
+use std::time::{Duration, Instant};
+
+/// Environment variable naming the directory with `plant-sim` and `autopilot`.
+pub const BIN_DIR_ENV: &str = "FTQUAD_BIN_DIR";
+/// The autopilot's flight log in each run directory.
+pub const FLIGHT_FILE: &str = "flight.csv";
+/// plant-sim's truth log in each run directory.
+pub const TRUTH_FILE: &str = "truth.csv";
+/// Flight-log column with the sim time of the state sample a step used.
+pub const STATE_TIME_COLUMN: &str = "state_t_s";
+
+/// Arguments of `sil run`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// Scenario file (TOML; keys in docs/scenarios.md), e.g. scenarios/paper.toml.
+    pub scenario: PathBuf,
+    /// Directory to write the report into (created if needed; files in it are overwritten).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Lockstep pacing: at most X times real time (0 = as fast as possible).
+    #[arg(long, default_value_t = 0.0, value_name = "X")]
+    pub speed: f64,
+    /// Real time: plant-sim steps on the wall clock, the autopilot runs its own fixed-rate
+    /// loop on the latest state.
+    #[arg(long)]
+    pub realtime: bool,
+    /// Also print the benchmark figures (sim speed, CPU use of each process, real-time
+    /// jitter) and write them to DIR/bench.json.
+    #[arg(long)]
+    pub bench: bool,
+    /// Wall-clock limit per flight [s] (default: 60 s plus twice the expected duration).
+    #[arg(long, value_name = "S")]
+    pub timeout: Option<f64>,
+}
+
+/// Maps plant-sim's address to the address the autopilot is told to send to (tests put a
+/// lossy relay in between).
+pub type Relay = std::sync::Arc<
+    dyn Fn(std::net::SocketAddr) -> anyhow::Result<std::net::SocketAddr> + Send + Sync,
+>;
+
+/// How the two processes fly.
+#[derive(Clone)]
+pub struct FlightOptions {
+    /// Lockstep pacing (0 = as fast as possible).
+    pub speed: f64,
+    /// Real-time mode for both.
+    pub realtime: bool,
+    /// Wall-clock limit per flight.
+    pub timeout: Duration,
+    /// Extra arguments for plant-sim (tests: `--resend-timeout-ms`, …).
+    pub plant_args: Vec<String>,
+    /// Extra arguments for the autopilot.
+    pub autopilot_args: Vec<String>,
+    /// Put something between the two (`None`: the autopilot talks to plant-sim directly).
+    pub relay: Option<Relay>,
+}
+
+impl std::fmt::Debug for FlightOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FlightOptions")
+            .field("speed", &self.speed)
+            .field("realtime", &self.realtime)
+            .field("timeout", &self.timeout)
+            .field("plant_args", &self.plant_args)
+            .field("autopilot_args", &self.autopilot_args)
+            .field("relay", &self.relay.is_some())
+            .finish()
+    }
+}
+
+impl FlightOptions {
+    /// Lockstep as fast as possible, with the default timeout for `scenario`.
+    pub fn lockstep(scenario: &Scenario) -> Self {
+        Self {
+            speed: 0.0,
+            realtime: false,
+            timeout: default_timeout(scenario, 0.0, false),
+            plant_args: Vec::new(),
+            autopilot_args: Vec::new(),
+            relay: None,
+        }
+    }
+}
+
+/// 60 s plus twice the expected wall duration of one flight.
+pub fn default_timeout(scenario: &Scenario, speed: f64, realtime: bool) -> Duration {
+    let expected_s = if realtime {
+        scenario.duration_s
+    } else if speed > 0.0 {
+        scenario.duration_s / speed
+    } else {
+        // Lockstep runs ≥ 25× real time in release builds; leave room for debug builds.
+        scenario.duration_s / 5.0
+    };
+    Duration::from_secs_f64(60.0 + 2.0 * expected_s)
+}
+
+/// Paths of the two binaries.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Binaries {
+    /// `plant-sim`.
+    pub plant_sim: PathBuf,
+    /// `autopilot`.
+    pub autopilot: PathBuf,
+}
+
+impl Binaries {
+    /// In `$FTQUAD_BIN_DIR`, else beside the running executable.
+    pub fn locate() -> anyhow::Result<Self> {
+        let dir = match std::env::var_os(BIN_DIR_ENV) {
+            Some(d) => PathBuf::from(d),
+            None => std::env::current_exe()
+                .context("locating the sil executable")?
+                .parent()
+                .context("the sil executable has no directory")?
+                .to_path_buf(),
+        };
+        Self::in_dir(&dir)
+    }
+
+    /// In `dir`; an error names what is missing and how to build it.
+    pub fn in_dir(dir: &Path) -> anyhow::Result<Self> {
+        let exe = |name: &str| dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
+        let b = Self {
+            plant_sim: exe("plant-sim"),
+            autopilot: exe("autopilot"),
+        };
+        for p in [&b.plant_sim, &b.autopilot] {
+            if !p.is_file() {
+                bail!(
+                    "{} not found (set {BIN_DIR_ENV} to the directory holding plant-sim and autopilot, or build them: \
+                     cargo build --bins -p ftquad-plant-sim -p ftquad-autopilot, with --release for a release sil)",
+                    p.display()
+                );
+            }
+        }
+        Ok(b)
+    }
+}
+
+/// A child process that is killed (by its PID) and reaped when the guard is dropped.
+#[derive(Debug)]
+pub struct ChildGuard {
+    child: Option<Child>,
+    name: &'static str,
+}
+
+impl ChildGuard {
+    /// Guards `child`, called `name` in messages.
+    pub fn new(child: Child, name: &'static str) -> Self {
+        Self {
+            child: Some(child),
+            name,
+        }
+    }
+
+    /// The PID.
+    pub fn id(&self) -> u32 {
+        self.child.as_ref().map_or(0, Child::id)
+    }
+
+    /// The exit status if it has exited.
+    pub fn try_wait(&mut self) -> anyhow::Result<Option<std::process::ExitStatus>> {
+        match &mut self.child {
+            Some(c) => c
+                .try_wait()
+                .with_context(|| format!("waiting for {}", self.name)),
+            None => Ok(None),
+        }
+    }
+
+    /// Mutable access to the process (for its pipes).
+    pub fn child_mut(&mut self) -> Option<&mut Child> {
+        self.child.as_mut()
+    }
+}
+
+impl Drop for ChildGuard {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.child.take()
+            && matches!(child.try_wait(), Ok(None))
+        {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// What one two-process flight left.
+#[derive(Debug, Clone)]
+pub struct Flight {
+    /// The joined record.
+    pub record: RunRecord,
+    /// plant-sim's `--summary`.
+    pub plant_summary: serde_json::Value,
+    /// The autopilot's `--summary`.
+    pub autopilot_summary: serde_json::Value,
+}
+
+fn tail(path: &Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let all: Vec<&str> = text.lines().collect();
+    all[all.len().saturating_sub(lines)..].join("\n")
+}
+
+fn read_json(path: &Path) -> anyhow::Result<serde_json::Value> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+/// Flies `scenario` (loaded from `scenario_path`, or the embedded paper scenario when `None`)
+/// with `law` through the two processes, logs into `dir`, and returns the joined record.
+pub fn fly(
+    bins: &Binaries,
+    scenario: &Scenario,
+    scenario_path: Option<&Path>,
+    law: Law,
+    dir: &Path,
+    options: &FlightOptions,
+) -> anyhow::Result<Flight> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let (flight_path, truth_path) = (dir.join(FLIGHT_FILE), dir.join(TRUTH_FILE));
+    let (plant_json, autopilot_json) = (dir.join("plant-sim.json"), dir.join("autopilot.json"));
+    let (plant_log, autopilot_log) = (dir.join("plant-sim.log"), dir.join("autopilot.log"));
+    for p in [&plant_json, &autopilot_json] {
+        let _ = std::fs::remove_file(p);
+    }
+    let scenario_args: Vec<String> = match scenario_path {
+        Some(p) => vec!["--scenario".into(), p.display().to_string()],
+        None => Vec::new(),
+    };
+    let mode_args: Vec<String> = if options.realtime {
+        vec!["--realtime".into()]
+    } else {
+        Vec::new()
+    };
+    let stderr_file = |p: &Path| -> anyhow::Result<Stdio> {
+        Ok(Stdio::from(
+            std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
+        ))
+    };
+
+    let mut plant_cmd = Command::new(&bins.plant_sim);
+    plant_cmd
+        .args(["--sim", "udpin:127.0.0.1:0"])
+        .args(&scenario_args)
+        .args(&mode_args)
+        .arg("--truth-log")
+        .arg(&truth_path)
+        .arg("--summary")
+        .arg(&plant_json)
+        .args(&options.plant_args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(stderr_file(&plant_log)?);
+    if options.speed > 0.0 {
+        plant_cmd.args(["--speed", &options.speed.to_string()]);
+    }
+    let started = Instant::now();
+    let mut plant = ChildGuard::new(
+        plant_cmd
+            .spawn()
+            .with_context(|| format!("starting {}", bins.plant_sim.display()))?,
+        "plant-sim",
+    );
+    let stdout = plant
+        .child_mut()
+        .and_then(|c| c.stdout.take())
+        .context("plant-sim stdout")?;
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if let Some(addr) = line.strip_prefix("plant-sim: listening on ") {
+                let _ = tx.send(addr.trim().to_string());
+            }
+        }
+    });
+    let addr = rx.recv_timeout(Duration::from_secs(20)).with_context(|| {
+        format!(
+            "plant-sim did not report its address within 20 s; its log:\n{}",
+            tail(&plant_log, 20)
+        )
+    })?;
+    let mut addr: std::net::SocketAddr = addr
+        .parse()
+        .with_context(|| format!("plant-sim reported `{addr}`"))?;
+    if let Some(relay) = &options.relay {
+        addr = relay(addr)?;
+    }
+
+    let mut autopilot_cmd = Command::new(&bins.autopilot);
+    autopilot_cmd
+        .arg("--sim")
+        .arg(format!("udpout:{addr}"))
+        .args(&scenario_args)
+        .args(&mode_args)
+        .args(["--dobc-en", if law == Law::Dobc { "1" } else { "0" }])
+        .arg("--flight-log")
+        .arg(&flight_path)
+        .arg("--summary")
+        .arg(&autopilot_json)
+        .args(&options.autopilot_args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(stderr_file(&autopilot_log)?);
+    let mut autopilot = ChildGuard::new(
+        autopilot_cmd
+            .spawn()
+            .with_context(|| format!("starting {}", bins.autopilot.display()))?,
+        "autopilot",
+    );
+
+    let (mut plant_status, mut autopilot_status) = (None, None);
+    while plant_status.is_none() || autopilot_status.is_none() {
+        if plant_status.is_none() {
+            plant_status = plant.try_wait()?;
+        }
+        if autopilot_status.is_none() {
+            autopilot_status = autopilot.try_wait()?;
+        }
+        if started.elapsed() > options.timeout {
+            bail!(
+                "{} flight did not finish within {:?} (plant-sim {}, autopilot {}); logs:\n--- plant-sim\n{}\n--- autopilot\n{}",
+                law.name(),
+                options.timeout,
+                plant_status.map_or("running".into(), |s| s.to_string()),
+                autopilot_status.map_or("running".into(), |s| s.to_string()),
+                tail(&plant_log, 20),
+                tail(&autopilot_log, 20)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let (plant_status, autopilot_status) = (
+        plant_status.unwrap_or_default(),
+        autopilot_status.unwrap_or_default(),
+    );
+    if !plant_status.success() || !autopilot_status.success() {
+        bail!(
+            "{} flight failed: plant-sim {plant_status}, autopilot {autopilot_status}; logs:\n--- plant-sim\n{}\n--- autopilot\n{}",
+            law.name(),
+            tail(&plant_log, 20),
+            tail(&autopilot_log, 20)
+        );
+    }
+    let plant_summary = read_json(&plant_json)?;
+    let autopilot_summary = read_json(&autopilot_json)?;
+    let samples = join_logs(&flight_path, &truth_path, options.realtime)?;
+    anyhow::ensure!(
+        samples.len() as u64 == scenario.steps + 1 || options.realtime,
+        "{} flight: {} joined samples, expected {} (t_k = k dt, k = 0 … {})",
+        law.name(),
+        samples.len(),
+        scenario.steps + 1,
+        scenario.steps
+    );
+    let wall_s = plant_summary
+        .get("wall_s")
+        .and_then(serde_json::Value::as_f64)
+        .unwrap_or(0.0);
+    Ok(Flight {
+        record: RunRecord {
+            law,
+            samples,
+            wall_s,
+        },
+        plant_summary,
+        autopilot_summary,
+    })
+}
+
+/// Joins the autopilot's flight log and plant-sim's truth log into samples: each flight row
+/// with the truth row of the same sim time (`t_s`, or `state_t_s` with `by_state_time`, for
+/// real-time runs where the autopilot's clock is its own). Every flight row must find its truth
+/// row.
+pub fn join_logs(
+    flight_path: &Path,
+    truth_path: &Path,
+    by_state_time: bool,
+) -> anyhow::Result<Vec<Sample>> {
+    let flight = CsvTable::read(flight_path)?;
+    let truth = CsvTable::read(truth_path)?;
+    let key = if by_state_time {
+        STATE_TIME_COLUMN
+    } else {
+        TIME_COLUMN
+    };
+    let fk = flight
+        .column(key)
+        .with_context(|| format!("{}: no column `{key}`", flight_path.display()))?;
+    let tk = truth
+        .column(TIME_COLUMN)
+        .with_context(|| format!("{}: no column `{TIME_COLUMN}`", truth_path.display()))?;
+    let index: HashMap<u64, usize> = truth
+        .rows
+        .iter()
+        .enumerate()
+        .map(|(i, r)| (r[tk].to_bits(), i))
+        .collect();
+    let mut names = flight.names.clone();
+    let truth_cols: Vec<usize> = (0..truth.names.len())
+        .filter(|&c| c != tk && flight.column(&truth.names[c]).is_none())
+        .collect();
+    names.extend(truth_cols.iter().map(|&c| truth.names[c].clone()));
+    let mut rows = Vec::with_capacity(flight.rows.len());
+    for (line, row) in flight.rows.iter().enumerate() {
+        let t = row[fk];
+        let Some(&i) = index.get(&t.to_bits()) else {
+            bail!(
+                "{} line {}: no row at t_s = {t} in {}",
+                flight_path.display(),
+                line + 2,
+                truth_path.display()
+            );
+        };
+        let mut joined = row.clone();
+        joined.extend(truth_cols.iter().map(|&c| truth.rows[i][c]));
+        rows.push(joined);
+    }
+    samples_from_table(&CsvTable { names, rows }).with_context(|| {
+        format!(
+            "joining {} and {}",
+            flight_path.display(),
+            truth_path.display()
+        )
+    })
+}
+
+/// Flies `scenario` with both controllers through the two processes and writes the report.
+/// Returns the report and each flight's summaries.
+pub fn run_two_process(
+    bins: &Binaries,
+    scenario: &Scenario,
+    scenario_path: Option<&Path>,
+    out: &Path,
+    options: &FlightOptions,
+) -> anyhow::Result<(Report, Vec<Flight>)> {
+    let mut flights = Vec::new();
+    for law in LAWS {
+        tracing::info!(scenario = %scenario.name, law = law.name(), realtime = options.realtime, "flying through plant-sim + autopilot");
+        let flight = fly(
+            bins,
+            scenario,
+            scenario_path,
+            law,
+            &out.join(law.name()),
+            options,
+        )?;
+        tracing::info!(
+            law = law.name(),
+            wall_s = flight.record.wall_s,
+            speed = flight
+                .plant_summary
+                .get("speed")
+                .and_then(serde_json::Value::as_f64)
+                .unwrap_or(0.0),
+            "flight done"
+        );
+        flights.push(flight);
+    }
+    let records: Vec<RunRecord> = flights.iter().map(|f| f.record.clone()).collect();
+    let report = report::write_report(out, scenario, &records)?;
+    Ok((report, flights))
+}
+
+fn num(v: &serde_json::Value, path: &[&str]) -> f64 {
+    let mut v = v;
+    for p in path {
+        match v.get(p) {
+            Some(x) => v = x,
+            None => return f64::NAN,
+        }
+    }
+    v.as_f64().unwrap_or(f64::NAN)
+}
+
+/// The benchmark figures of `flights` (printed and written to `out/bench.json`).
+pub fn bench(flights: &[Flight], out: &Path) -> anyhow::Result<serde_json::Value> {
+    let mut runs = serde_json::Map::new();
+    for f in flights {
+        let (p, a) = (&f.plant_summary, &f.autopilot_summary);
+        let wall = num(p, &["wall_s"]);
+        let speed = num(p, &["speed"]);
+        let round_trip_us = if num(p, &["samples"]) > 0.0 {
+            wall / num(p, &["samples"]) * 1e6
+        } else {
+            f64::NAN
+        };
+        let plant_cpu = num(p, &["cpu_s"]) / wall * 100.0;
+        let autopilot_cpu = num(a, &["cpu_s"]) / num(a, &["wall_s"]) * 100.0;
+        println!(
+            "bench {}: {:.1}x real time ({:.1} µs per step), plant-sim CPU {:.0} %, autopilot CPU {:.0} %, {} resends",
+            f.record.law.name(),
+            speed,
+            round_trip_us,
+            plant_cpu,
+            autopilot_cpu,
+            p.get("resends").unwrap_or(&serde_json::Value::Null)
+        );
+        if a.get("period_error").is_some_and(|v| !v.is_null()) {
+            println!(
+                "bench {}: autopilot period error p50 {} µs, p99 {} µs, p99.9 {} µs, max {:.1} µs, {} overruns",
+                f.record.law.name(),
+                num(a, &["period_error", "p50_us"]),
+                num(a, &["period_error", "p99_us"]),
+                num(a, &["period_error", "p999_us"]),
+                num(a, &["period_error", "max_us"]),
+                a.get("overruns").unwrap_or(&serde_json::Value::Null)
+            );
+        }
+        runs.insert(
+            f.record.law.name().into(),
+            serde_json::json!({
+                "speed": speed, "step_wall_us": round_trip_us,
+                "plant_cpu_percent": plant_cpu, "autopilot_cpu_percent": autopilot_cpu,
+                "plant_sim": p, "autopilot": a,
+            }),
+        );
+    }
+    let json = serde_json::Value::Object(runs);
+    let path = out.join("bench.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&json)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(json)
+}
+
+/// Runs `scenario` two-process, prints the table and outcome; the exit code says whether the
+/// criteria passed.
+pub fn run_and_report(
+    scenario: &Scenario,
+    scenario_path: Option<&Path>,
+    out: &Path,
+    options: &FlightOptions,
+    bench_too: bool,
+) -> anyhow::Result<ExitCode> {
+    let (report, flights) =
+        run_two_process(&Binaries::locate()?, scenario, scenario_path, out, options)?;
+    if bench_too {
+        bench(&flights, out)?;
+    }
+    Ok(print_outcome(&report))
+}
+
+/// Entry point of `sil run`.
+pub fn main(args: &RunArgs) -> anyhow::Result<ExitCode> {
+    let scenario = Scenario::load(&args.scenario).context("refused scenario")?;
+    anyhow::ensure!(
+        args.speed.is_finite() && args.speed >= 0.0,
+        "--speed must be ≥ 0, got {}",
+        args.speed
+    );
+    anyhow::ensure!(
+        !(args.realtime && args.speed > 0.0),
+        "--speed paces lockstep; --realtime runs at 1x"
+    );
+    let timeout = match args.timeout {
+        Some(s) => {
+            anyhow::ensure!(s.is_finite() && s > 0.0, "--timeout must be > 0, got {s}");
+            Duration::from_secs_f64(s)
+        }
+        None => default_timeout(&scenario, args.speed, args.realtime),
+    };
+    let options = FlightOptions {
+        speed: args.speed,
+        realtime: args.realtime,
+        timeout,
+        plant_args: Vec::new(),
+        autopilot_args: Vec::new(),
+        relay: None,
+    };
+    run_and_report(
+        &scenario,
+        Some(&args.scenario),
+        &args.out,
+        &options,
+        args.bench,
+    )
+}
