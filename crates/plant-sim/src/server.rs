@@ -152,12 +152,15 @@ impl Sim<'_> {
         Ok(())
     }
 
+    /// Writes the truth row of sample time `t_s` (k dt; faults are evaluated there). The
+    /// row's `t_s` column is the sim time as on the wire (`time_usec` / 1e6), which is what the
+    /// autopilot logs, so the two logs join exactly.
     fn write_row(&mut self, t_s: f64, force_cmd_n: &Vec4, armed: bool) -> anyhow::Result<()> {
         if let Some(log) = &mut self.log {
             let truth = self.plant.truth();
             let faults = self.plant.faults();
             let row = TruthRow {
-                t_s,
+                t_s: link::sim::time_s(link::sim::time_usec(t_s)),
                 truth,
                 force_cmd_n: *force_cmd_n,
                 force_applied_n: faults.apply(t_s, force_cmd_n),
