@@ -9,8 +9,11 @@
 //! - [`pilot`]: one control step, pure.
 //! - [`runner`]: the lockstep and real-time loops, GCS telemetry, failure forwarding.
 //! - [`flight_log`]: the per-step CSV.
+//! - [`gcs_bridge`]: the flight computer with ground stations (`fcs` modes, shaper, detector,
+//!   parameters; GCS requests in, telemetry out).
 
 pub mod flight_log;
+pub mod gcs_bridge;
 pub mod pilot;
 pub mod runner;
 

@@ -1,6 +1,7 @@
 //! `autopilot`: the fixed-rate DOBC loop against a plant over the MAVLink sim link.
 
 use anyhow::Context;
+use autopilot::gcs_bridge::Start;
 use autopilot::{Ending, Options};
 use clap::Parser;
 use dobc::Law;
@@ -37,9 +38,23 @@ struct Args {
     /// Control rate [Hz] (default: the scenario's).
     #[arg(long, value_name = "HZ")]
     rate_hz: Option<f64>,
-    /// GCS link (repeatable), e.g. udpout:127.0.0.1:14550.
+    /// GCS link (repeatable): udpout:HOST:PORT sends to a ground station, udpin:HOST:PORT
+    /// serves every peer that speaks. Default: PX4 SITL's udpout:127.0.0.1:14550 (QGC,
+    /// MAVProxy) and udpout:127.0.0.1:14540 (MAVSDK); `--gcs none`: no GCS link.
     #[arg(long, value_name = "URL")]
     gcs: Vec<String>,
+    /// Start disarmed on the ground in ALTCTL and wait for a ground station (what `sil up`
+    /// runs). Default: armed at t = 0 in AUTO.MISSION on the scenario's trajectory.
+    #[arg(long)]
+    ground: bool,
+    /// Parameter file: read at start (over the scenario's gains), rewritten atomically on
+    /// every accepted PARAM_SET. Default with --ground: LOG_DIR/params.txt (./params.txt
+    /// without --log-dir); without --ground: none (a scenario run is reproducible).
+    #[arg(long, value_name = "FILE")]
+    params: Option<PathBuf>,
+    /// Directory for one .tlog per GCS link (and the default parameter file).
+    #[arg(long, value_name = "DIR")]
+    log_dir: Option<PathBuf>,
     /// DOBC_EN: 1 composite DOBC law (eq. 25), 0 plain backstepping (observer still runs).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(0..=1), value_name = "0|1")]
     dobc_en: u8,
@@ -71,6 +86,23 @@ struct Args {
     /// position of the first sample, h = 0 there).
     #[arg(long, value_name = "LAT,LON,ALT")]
     origin: Option<String>,
+}
+
+/// The GCS links of `--gcs`: PX4's pair when none is given, nothing for `none`.
+fn gcs_links(urls: &[String]) -> anyhow::Result<Vec<Endpoint>> {
+    if urls.is_empty() {
+        return Ok(link::gcs::GcsConfig::default_links());
+    }
+    if urls.iter().any(|u| u == "none") {
+        anyhow::ensure!(
+            urls.len() == 1,
+            "--gcs none cannot be combined with other --gcs links"
+        );
+        return Ok(Vec::new());
+    }
+    urls.iter()
+        .map(|u| Endpoint::parse(u).map_err(anyhow::Error::from))
+        .collect()
 }
 
 fn seconds(name: &str, v: f64) -> anyhow::Result<Duration> {
@@ -124,18 +156,32 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             Law::Backstepping
         },
         flight_log: args.flight_log.clone(),
-        gcs: args
-            .gcs
-            .iter()
-            .map(|g| Endpoint::parse(g))
-            .collect::<Result<_, _>>()?,
+        gcs: gcs_links(&args.gcs)?,
         sim_timeout: seconds("sim-timeout", args.sim_timeout)?,
         end_linger: seconds("end-linger", args.end_linger)?,
         connect_timeout: seconds("connect-timeout", args.connect_timeout)?,
         spin: Duration::from_micros(args.spin_us),
         origin: args.origin.as_deref().map(parse_origin).transpose()?,
         spin_margin: Duration::from_micros(args.spin_margin_us),
+        start: if args.ground {
+            Start::Ground
+        } else {
+            Start::Mission
+        },
+        params_path: args.params.clone().or_else(|| {
+            args.ground.then(|| {
+                args.log_dir
+                    .clone()
+                    .unwrap_or_else(|| PathBuf::from("."))
+                    .join("params.txt")
+            })
+        }),
+        tlog_dir: args.log_dir.clone(),
+        home: None,
     };
+    if let Some(dir) = &args.log_dir {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     let shutdown = rt::Shutdown::install().context("installing signal handlers")?;
     eprintln!(
         "autopilot: scenario `{}` ({}), {} at {rate_hz} Hz, DOBC_EN={}, sim link {}",
@@ -149,6 +195,22 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.dobc_en,
         options.sim
     );
+    if !options.gcs.is_empty() {
+        let links: Vec<String> = options.gcs.iter().map(|e| e.to_string()).collect();
+        eprintln!(
+            "autopilot: GCS links {}; {}; parameters {}",
+            links.join(", "),
+            if args.ground {
+                "disarmed on the ground (ALTCTL)"
+            } else {
+                "armed on the scenario trajectory (AUTO.MISSION)"
+            },
+            options
+                .params_path
+                .as_ref()
+                .map_or_else(|| "not persisted".to_string(), |p| p.display().to_string()),
+        );
+    }
     let summary = autopilot::run(&scenario, &options, &shutdown)?;
     eprintln!(
         "autopilot: {:?}: {} steps to t = {} s in {:.3} s wall ({:.1}x real time), {} repeated samples answered from cache, \

@@ -19,19 +19,18 @@
 //! before it), when a TCP plant closes, or on SIGINT/SIGTERM; the flight log is flushed in
 //! every case.
 
-use crate::flight_log::{FlightLog, ModeColumns};
-use crate::pilot::{Pilot, PilotStep};
+use crate::flight_log::FlightLog;
+use crate::gcs_bridge::{FlightComputer, Start};
+use crate::pilot::PilotStep;
 use anyhow::Context;
 use dobc::Law;
-use link::gcs::{PX4_AUTO_SUB_MODE_MISSION, PX4_MAIN_MODE_AUTO, px4_custom_mode};
+use link::gcs::{Gcs, GcsConfig};
 use link::sim::{time_s, time_usec};
 use link::{
-    ActuatorCommand, AutopilotIn, AutopilotLink, Endpoint, GcsHub, GcsIn, GeoOrigin, LinkError,
-    StateSample, Wait,
+    ActuatorCommand, AutopilotIn, AutopilotLink, Endpoint, GeoOrigin, LinkError, StateSample, Wait,
 };
 use rt::{Histogram, Percentiles, Shutdown};
 use scenario::Scenario;
-use std::collections::VecDeque;
 use std::fs::File;
 use std::time::{Duration, Instant};
 
@@ -62,6 +61,16 @@ pub struct Options {
     pub origin: Option<GeoOrigin>,
     /// Real time: sleep ends this long before each deadline, then spin.
     pub spin_margin: Duration,
+    // -- ground stations (crate::gcs_bridge) --
+    /// How the flight starts: armed on the scenario trajectory, or disarmed on the ground.
+    pub start: Start,
+    /// Parameter file: loaded at start, every accepted `PARAM_SET` written to it
+    /// (atomically); `None`: parameters are not persisted.
+    pub params_path: Option<std::path::PathBuf>,
+    /// Directory for one `.tlog` per GCS link; `None`: no tlogs.
+    pub tlog_dir: Option<std::path::PathBuf>,
+    /// Home (local NED origin) for the ground stations; `None`: `origin`, else PX4 SITL's.
+    pub home: Option<GeoOrigin>,
 }
 
 /// Why the run ended.
@@ -129,22 +138,12 @@ const MAX_REFUSALS_LOGGED: u32 = 10;
 const ANNOUNCE_PERIOD: Duration = Duration::from_millis(100);
 /// Lockstep receive timeout while waiting, to notice signals and timeouts.
 const POLL_PERIOD: Duration = Duration::from_millis(50);
-/// GCS heartbeat period on the autopilot clock [µs] (1 Hz).
-const HEARTBEAT_PERIOD_US: u64 = 1_000_000;
-/// Fault-estimate telemetry period on the autopilot clock [µs] (50 Hz).
-const FAULT_ESTIMATE_PERIOD_US: u64 = 20_000;
-
 struct Flight<'a> {
     options: &'a Options,
-    pilot: Pilot,
+    pilot: FlightComputer,
     link: AutopilotLink,
     log: Option<FlightLog<File>>,
-    gcs: Option<GcsHub>,
-    mode: ModeColumns,
-    custom_mode: u32,
-    pending_acks: VecDeque<(usize, (u8, u8))>,
-    next_heartbeat_us: u64,
-    next_fault_estimate_us: u64,
+    gcs: Option<Gcs>,
     plant_stopping: bool,
     refusals_logged: u32,
     summary: Summary,
@@ -157,11 +156,7 @@ impl Flight<'_> {
             AutopilotIn::State(s) => return Some(s),
             AutopilotIn::CommandAck { command, outcome } => {
                 if command == link::gcs::inject_failure_command_id() {
-                    if let Some((link, to)) = self.pending_acks.pop_front()
-                        && let Some(gcs) = &self.gcs
-                    {
-                        gcs.send_inject_ack(link, to, outcome);
-                    }
+                    self.pilot.plant_ack(outcome);
                     eprintln!("autopilot: plant answered MAV_CMD_INJECT_FAILURE: {outcome:?}");
                 } else {
                     eprintln!(
@@ -182,34 +177,11 @@ impl Flight<'_> {
         None
     }
 
+    /// Ground-station requests (commands, setpoints, parameters, failure injections to
+    /// forward): `crate::gcs_bridge`.
     fn forward_gcs_commands(&mut self) -> Result<(), LinkError> {
-        let Some(gcs) = &self.gcs else { return Ok(()) };
-        while let Some(GcsIn::InjectFailure {
-            link,
-            from,
-            command,
-        }) = gcs.try_recv()
-        {
-            eprintln!("autopilot: forwarding {command:?} from GCS link {link} to the plant");
-            self.link.send_inject_failure(&command)?;
-            self.pending_acks.push_back((link, from));
-            self.summary.failures_forwarded += 1;
-        }
+        self.summary.failures_forwarded += self.pilot.poll(&mut self.link)?;
         Ok(())
-    }
-
-    fn telemetry(&mut self, t_usec: u64, step: &PilotStep) {
-        let Some(gcs) = &self.gcs else { return };
-        if t_usec >= self.next_heartbeat_us {
-            gcs.send_heartbeat(step.armed, self.custom_mode);
-            self.next_heartbeat_us = t_usec - t_usec % HEARTBEAT_PERIOD_US + HEARTBEAT_PERIOD_US;
-        }
-        if t_usec >= self.next_fault_estimate_us {
-            let df = step.status.df_hat;
-            gcs.send_fault_estimate((t_usec / 1000) as u32, [df[0], df[1], df[2], df[3]]);
-            self.next_fault_estimate_us =
-                t_usec - t_usec % FAULT_ESTIMATE_PERIOD_US + FAULT_ESTIMATE_PERIOD_US;
-        }
     }
 
     /// Steps the pilot at autopilot time `t_usec` with `sample`, answers it, logs it.
@@ -219,7 +191,7 @@ impl Flight<'_> {
         sample: &StateSample,
         lockstep: bool,
     ) -> anyhow::Result<ActuatorCommand> {
-        let step = self.pilot.step(time_s(t_usec), &sample.state);
+        let step: PilotStep = self.pilot.step(time_s(t_usec), &sample.state);
         let command = ActuatorCommand {
             time_usec: sample.time_usec,
             controls: step.controls,
@@ -228,10 +200,9 @@ impl Flight<'_> {
         };
         self.link.send_actuators(&command)?;
         if let Some(log) = &mut self.log {
-            log.write(&step, time_s(sample.time_usec), self.mode)
+            log.write(&step, time_s(sample.time_usec), self.pilot.mode_columns())
                 .context("writing the flight log")?;
         }
-        self.telemetry(t_usec, &step);
         self.summary.steps += 1;
         self.summary.sim_time_s = step.t_s;
         Ok(command)
@@ -245,7 +216,7 @@ impl Flight<'_> {
                 return Ok(Err(Ending::Signal));
             }
             if announced.is_none_or(|t| t.elapsed() >= ANNOUNCE_PERIOD) {
-                self.link.send_heartbeat(true, self.custom_mode)?;
+                self.link.send_heartbeat(true, self.pilot.custom_mode())?;
                 announced = Some(Instant::now());
             }
             self.forward_gcs_commands()?;
@@ -412,10 +383,28 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
     let mut link = AutopilotLink::open(&options.sim, options.connect_timeout, options.origin)
         .context("opening the sim link")?;
     link.transport().set_spin(options.spin);
-    let gcs = if options.gcs.is_empty() {
-        None
+    let (params, problems) =
+        crate::gcs_bridge::load_params(scenario, options.law, options.params_path.as_deref())?;
+    for p in &problems {
+        eprintln!("autopilot: {p}");
+    }
+    let (gcs, port) = if options.gcs.is_empty() {
+        (None, None)
     } else {
-        Some(GcsHub::start(&options.gcs).context("opening the GCS links")?)
+        let (gcs, port) = Gcs::start(GcsConfig {
+            links: options.gcs.clone(),
+            home: options
+                .home
+                .or(options.origin)
+                .unwrap_or(GeoOrigin::PX4_SITL_HOME),
+            control_dt_s: 1.0 / options.rate_hz,
+            params: params.clone(),
+            params_path: options.params_path.clone(),
+            tlog_dir: options.tlog_dir.clone(),
+            peer_timeout: link::gcs::hub::DEFAULT_PEER_TIMEOUT,
+        })
+        .context("opening the GCS links")?;
+        (Some(gcs), Some(port))
     };
     let log = match &options.flight_log {
         Some(path) => {
@@ -427,19 +416,10 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
     };
     let mut flight = Flight {
         options,
-        pilot: Pilot::new(scenario, options.law, options.rate_hz),
+        pilot: FlightComputer::new(scenario, options.rate_hz, params, options.start, port),
         link,
         log,
         gcs,
-        mode: ModeColumns {
-            dobc_en: options.law == Law::Dobc,
-            px4_main_mode: PX4_MAIN_MODE_AUTO,
-            px4_sub_mode: PX4_AUTO_SUB_MODE_MISSION,
-        },
-        custom_mode: px4_custom_mode(PX4_MAIN_MODE_AUTO, PX4_AUTO_SUB_MODE_MISSION),
-        pending_acks: VecDeque::new(),
-        next_heartbeat_us: 0,
-        next_fault_estimate_us: 0,
         plant_stopping: false,
         refusals_logged: 0,
         summary: Summary {
@@ -489,7 +469,7 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         link::StateSource::Odometry => "odometry",
         link::StateSource::HilStateQuaternion => "hil_state_quaternion",
     });
-    s.gcs_dropped = flight.gcs.as_ref().map_or(0, GcsHub::dropped);
+    s.gcs_dropped = flight.pilot.gcs_dropped();
     if let Some(gcs) = flight.gcs.take() {
         gcs.stop();
     }

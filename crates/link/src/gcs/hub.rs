@@ -28,6 +28,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+/// A `udpin` peer silent this long stops getting telemetry (a script that only listens must
+/// send something — any frame — at least this often; ground stations heartbeat at 1 Hz).
+pub const DEFAULT_PEER_TIMEOUT: Duration = Duration::from_secs(60);
 /// Peers kept per `udpin` link.
 pub const MAX_PEERS: usize = 16;
 /// Requests queued towards the control loop before new ones are refused.
@@ -485,11 +488,7 @@ impl HubTask {
             let frames = c.frames_in.load(Ordering::Relaxed);
             let d = dropped - l.last_dropped;
             let total = d + (frames - l.last_frames);
-            let rate = if total == 0 {
-                0
-            } else {
-                (d * 10_000 / total) as u16
-            };
+            let rate = (d * 10_000).checked_div(total).unwrap_or(0) as u16;
             l.last_dropped = dropped;
             l.last_frames = frames;
             self.core.set_comm(

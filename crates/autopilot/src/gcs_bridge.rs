@@ -1,0 +1,603 @@
+//! The flight computer with ground stations: `fcs` (modes, shaper, fault detector, parameters)
+//! around the paper's controller, driven by requests from the GCS links and reporting to them.
+//!
+//! Each control step ([`FlightComputer::step`], same contract as [`crate::Pilot::step`]):
+//!
+//! 1. [`fcs::modes::FlightControl::step`] with the measured state → the C² reference
+//!    (takeoff, hold, OFFBOARD setpoints and land all go through `fcs::shaper`; AUTO.MISSION
+//!    flies the scenario trajectory) and the armed flag;
+//! 2. armed: one `dobc::Dobc::step` (observer eq. (13) corrected, law eqs. (25)–(26),
+//!    limiting); disarmed: zero force, observer not advanced (it restarts with ΔF̂ = 0 on
+//!    arming);
+//! 3. [`fcs::detector::FaultDetector::update`] on ΔF̂ → `STATUSTEXT` and the `SYS_STATUS`
+//!    motor-outputs bit;
+//! 4. a [`link::gcs::Snapshot`] for the telemetry streams when one is due (autopilot clock).
+//!
+//! Between steps, [`FlightComputer::poll`] drains what the ground stations asked (never
+//! blocking): commands (answered with `COMMAND_ACK`, refusals also with a `STATUSTEXT` saying
+//! why), setpoints, parameter changes (applied from the next step: `DOBC_EN` through
+//! `Dobc::set_law`, gains through `Dobc::set_gains`, everything else is read by `fcs` each
+//! step), and failure injections (forwarded to the plant; its `COMMAND_ACK` is relayed by
+//! [`FlightComputer::plant_ack`]).
+
+use crate::flight_log::ModeColumns;
+use crate::pilot::PilotStep;
+use dobc::kinematics::{RigidState, paper_state};
+use dobc::{Dobc, Law, Model, State, StepStatus, Vec4, Vehicle};
+use fcs::detector::{DetectorParams, FaultDetector};
+use fcs::modes::{self, Command, FlightControl, FlightMode, Inputs, Refusal};
+use fcs::params::{Param, ParamStore};
+use link::gcs::{
+    ControlPort, LandedState, Px4Mode, Request, Setpoint, Severity, Snapshot, SystemState, Ticket,
+    VehicleCommand,
+};
+use link::sim::time_usec;
+use link::{AutopilotLink, CommandOutcome, LinkError};
+use scenario::{OutputMapping, Scenario, Trajectory};
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+/// How the flight starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Start {
+    /// Armed in AUTO.MISSION at the first sample, flying the scenario trajectory from t = 0
+    /// (a scenario run: `sil run`).
+    Mission,
+    /// Disarmed on the ground in ALTCTL, waiting for a ground station (`sil up`). AUTO.MISSION
+    /// can still be selected: the trajectory is then blended in from the held reference.
+    Ground,
+}
+
+/// A forwarded failure injection is answered `MAV_RESULT_FAILED` if the plant has not
+/// answered within this long (wall clock; MAVSDK gives up after 3 × 0.5 s).
+pub const PLANT_ACK_TIMEOUT: Duration = Duration::from_secs(1);
+
+/// The autopilot's flight computer.
+#[derive(Debug)]
+pub struct FlightComputer {
+    vehicle: Vehicle,
+    model: Model,
+    dt_s: f64,
+    output: OutputMapping,
+    trajectory: Trajectory,
+    start: Start,
+    params: ParamStore,
+    fc: Option<FlightControl>,
+    dobc: Option<Dobc>,
+    detector: FaultDetector,
+    detector_params: DetectorParams,
+    port: Option<ControlPort>,
+    pending_injections: VecDeque<(Ticket, Instant)>,
+    last_status: StepStatus,
+    last_state: Option<State>,
+    last_t_s: f64,
+    last_sample_at: Option<Instant>,
+    last_mode: FlightMode,
+    last_armed: bool,
+}
+
+fn fcs_severity(s: fcs::text::Severity) -> Severity {
+    use fcs::text::Severity as S;
+    match s {
+        S::Emergency => Severity::Emergency,
+        S::Alert => Severity::Alert,
+        S::Critical => Severity::Critical,
+        S::Error => Severity::Error,
+        S::Warning => Severity::Warning,
+        S::Notice => Severity::Notice,
+        S::Info => Severity::Info,
+        S::Debug => Severity::Debug,
+    }
+}
+
+fn landed(l: modes::LandedState) -> LandedState {
+    match l {
+        modes::LandedState::Undefined => LandedState::Undefined,
+        modes::LandedState::OnGround => LandedState::OnGround,
+        modes::LandedState::InAir => LandedState::InAir,
+        modes::LandedState::Takeoff => LandedState::Takeoff,
+        modes::LandedState::Landing => LandedState::Landing,
+    }
+}
+
+fn px4(m: FlightMode) -> Px4Mode {
+    let (main, sub) = m.px4_main_sub();
+    Px4Mode::new(main, sub)
+}
+
+/// The answer a refusal gets: `TEMPORARILY_REJECTED` when waiting may help (no state from the
+/// plant yet), `DENIED` otherwise (PX4 answers prearm failures with `DENIED` too).
+fn refusal_outcome(r: &Refusal) -> CommandOutcome {
+    match r {
+        Refusal::SimLinkLost => CommandOutcome::TemporarilyRejected,
+        _ => CommandOutcome::Denied,
+    }
+}
+
+/// The parameters a run starts with: the defaults, the scenario's gains and `law` on top
+/// (a scenario defines its controller), then the parameter file's values on top of that.
+/// Returns the store and what could not be applied, for the log.
+pub fn initial_params(scenario: &Scenario, law: Law) -> (ParamStore, Vec<String>) {
+    let mut p = ParamStore::new();
+    let mut problems = Vec::new();
+    let g = scenario.gains;
+    let entries = [
+        (Param::CTL_K1_R, g.k1[0]),
+        (Param::CTL_K1_P, g.k1[1]),
+        (Param::CTL_K1_Y, g.k1[2]),
+        (Param::CTL_K1_H, g.k1[3]),
+        (Param::CTL_K2_R, g.k2[0]),
+        (Param::CTL_K2_P, g.k2[1]),
+        (Param::CTL_K2_Y, g.k2[2]),
+        (Param::CTL_K2_H, g.k2[3]),
+        (Param::DOBC_A1, g.a[0]),
+        (Param::DOBC_A2, g.a[1]),
+        (Param::DOBC_A3, g.a[2]),
+        (Param::DOBC_A4, g.a[3]),
+        (Param::DOBC_EN, if law == Law::Dobc { 1.0 } else { 0.0 }),
+    ];
+    for (param, v) in entries {
+        if let Err(e) = p.set_param(param, v as f32) {
+            problems.push(format!(
+                "scenario value not representable as a parameter: {e}"
+            ));
+        }
+    }
+    (p, problems)
+}
+
+/// [`initial_params`], then the parameter file at `path` on top, if given and present. A file
+/// that is not whole (torn, truncated, another format) is an error: fix or remove it.
+pub fn load_params(
+    scenario: &Scenario,
+    law: Law,
+    path: Option<&std::path::Path>,
+) -> anyhow::Result<(ParamStore, Vec<String>)> {
+    use anyhow::Context;
+    let (mut params, mut problems) = initial_params(scenario, law);
+    if let Some(path) = path {
+        match std::fs::read_to_string(path) {
+            Ok(text) => {
+                let report = params
+                    .load_text(&text)
+                    .map_err(|e| anyhow::anyhow!("{e}"))
+                    .with_context(|| format!("parameter file {}", path.display()))?;
+                for p in &report.problems {
+                    problems.push(format!("{}: {p}", path.display()));
+                }
+                problems.push(format!(
+                    "{}: {} parameters applied",
+                    path.display(),
+                    report.applied
+                ));
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                problems.push(format!(
+                    "{}: not found, starting from the defaults (it is written on the first change)",
+                    path.display()
+                ));
+            }
+            Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+        }
+    }
+    if let Err(e) = params.check() {
+        problems.push(format!(
+            "parameters inconsistent: {e} (arming will be refused)"
+        ));
+    }
+    Ok((params, problems))
+}
+
+impl FlightComputer {
+    /// Telemetry snapshots and events dropped because the GCS thread was behind.
+    pub fn gcs_dropped(&self) -> u64 {
+        self.port
+            .as_ref()
+            .map_or(0, |p| p.snapshots_dropped() + p.events_dropped())
+    }
+
+    /// A flight computer for `scenario` at `rate_hz` with parameters `params` (see
+    /// [`initial_params`]), talking to the ground stations through `port` (`None`: no GCS
+    /// links).
+    pub fn new(
+        scenario: &Scenario,
+        rate_hz: f64,
+        params: ParamStore,
+        start: Start,
+        port: Option<ControlPort>,
+    ) -> Self {
+        let detector_params =
+            DetectorParams::from_params(&params, scenario.model.vehicle().hover_force_n());
+        Self {
+            detector_params,
+            vehicle: *scenario.model.vehicle(),
+            model: scenario.model,
+            dt_s: 1.0 / rate_hz,
+            output: scenario.output,
+            trajectory: scenario.reference.clone(),
+            start,
+            params,
+            fc: None,
+            dobc: None,
+            detector: FaultDetector::new(),
+            port,
+            pending_injections: VecDeque::new(),
+            last_status: StepStatus::default(),
+            last_state: None,
+            last_t_s: 0.0,
+            last_sample_at: None,
+            last_mode: match start {
+                Start::Mission => FlightMode::Mission,
+                Start::Ground => FlightMode::AltCtl,
+            },
+            last_armed: start == Start::Mission,
+        }
+    }
+
+    /// The parameters in force.
+    pub fn params(&self) -> &ParamStore {
+        &self.params
+    }
+
+    /// The law flying now.
+    pub fn law(&self) -> Law {
+        self.params.law()
+    }
+
+    /// The loop period [s].
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
+    /// The mode columns of the flight log for the current state.
+    pub fn mode_columns(&self) -> ModeColumns {
+        let (main, sub) = self.last_mode.px4_main_sub();
+        ModeColumns {
+            dobc_en: self.params.law() == Law::Dobc,
+            px4_main_mode: main,
+            px4_sub_mode: sub,
+        }
+    }
+
+    /// Armed now.
+    pub fn armed(&self) -> bool {
+        self.last_armed
+    }
+
+    /// `HEARTBEAT.custom_mode` of the current mode.
+    pub fn custom_mode(&self) -> u32 {
+        self.last_mode.custom_mode()
+    }
+
+    fn sim_link_alive(&self) -> bool {
+        let limit = Duration::from_secs_f64(self.params.f64(Param::COM_SIM_LOSS_T));
+        self.last_sample_at.is_some_and(|t| t.elapsed() <= limit)
+    }
+
+    fn status(&self, severity: Severity, text: &fcs::text::Text) {
+        if let Some(port) = &self.port {
+            port.status_text(severity, text);
+        }
+    }
+
+    fn ack(&self, ticket: Ticket, outcome: CommandOutcome) {
+        if let Some(port) = &self.port {
+            port.ack(ticket, outcome);
+        }
+    }
+
+    /// Drains the ground stations' requests (never blocks): commands, setpoints, parameter
+    /// changes, failure injections (forwarded on `link`). Call it between steps and while
+    /// waiting for samples.
+    pub fn poll(&mut self, link: &mut AutopilotLink) -> Result<u64, LinkError> {
+        let mut forwarded = 0;
+        // Injections the plant never answered.
+        while let Some((ticket, at)) = self.pending_injections.front().copied() {
+            if at.elapsed() < PLANT_ACK_TIMEOUT {
+                break;
+            }
+            self.pending_injections.pop_front();
+            self.ack(ticket, CommandOutcome::Failed);
+            self.status(
+                Severity::Warning,
+                &fcs::text::Text::from_str_truncated("failure injection: no answer from the plant"),
+            );
+        }
+        while let Some(request) = self.port.as_mut().and_then(ControlPort::try_recv) {
+            match request {
+                Request::Command {
+                    ticket,
+                    command: VehicleCommand::InjectFailure(c),
+                } => {
+                    if link.send_inject_failure(&c)? {
+                        self.pending_injections.push_back((ticket, Instant::now()));
+                        forwarded += 1;
+                    } else {
+                        self.ack(ticket, CommandOutcome::TemporarilyRejected);
+                        self.status(
+                            Severity::Warning,
+                            &fcs::text::Text::from_str_truncated(
+                                "failure injection: no plant connected",
+                            ),
+                        );
+                    }
+                }
+                Request::Command { ticket, command } => self.command(ticket, command),
+                Request::Setpoint { setpoint, .. } => self.setpoint(&setpoint),
+                Request::Param { index, value } => self.param(index, value),
+            }
+        }
+        Ok(forwarded)
+    }
+
+    /// The plant answered the oldest forwarded failure injection.
+    pub fn plant_ack(&mut self, outcome: CommandOutcome) {
+        if let Some((ticket, _)) = self.pending_injections.pop_front() {
+            self.ack(ticket, outcome);
+        }
+    }
+
+    fn command(&mut self, ticket: Ticket, command: VehicleCommand) {
+        let cmd = match command {
+            VehicleCommand::Arm { .. } => Command::Arm,
+            VehicleCommand::Disarm { force } => Command::Disarm { force },
+            VehicleCommand::Takeoff { altitude_m } => Command::Takeoff {
+                alt_above_home_m: altitude_m,
+            },
+            VehicleCommand::Land => Command::Land,
+            VehicleCommand::SetMode(m) => match FlightMode::from_px4(m.main, m.sub) {
+                Some(mode) => Command::SetMode(mode),
+                None => {
+                    self.ack(ticket, CommandOutcome::Denied);
+                    let text = fcs::text::Text::format(format_args!(
+                        "mode {}/{} is not supported",
+                        m.main, m.sub
+                    ));
+                    self.status(Severity::Warning, &text);
+                    return;
+                }
+            },
+            VehicleCommand::InjectFailure(_) => return, // handled in poll
+        };
+        let sim_alive = self.sim_link_alive();
+        let (Some(fc), Some(state)) = (self.fc.as_mut(), self.last_state) else {
+            self.ack(ticket, CommandOutcome::TemporarilyRejected);
+            self.status(
+                Severity::Warning,
+                &fcs::text::Text::from_str_truncated("refused: no state from the plant yet"),
+            );
+            return;
+        };
+        match fc.command(cmd, self.last_t_s, &state, sim_alive, &self.params) {
+            Ok(()) => self.ack(ticket, CommandOutcome::Accepted),
+            Err(refusal) => {
+                self.ack(ticket, refusal_outcome(&refusal));
+                self.status(Severity::Warning, &refusal.text());
+            }
+        }
+        self.drain_notices();
+    }
+
+    fn setpoint(&mut self, sp: &Setpoint) {
+        let Some(fc) = self.fc.as_mut() else { return };
+        let s = match *sp {
+            Setpoint::Attitude {
+                roll_rad,
+                pitch_rad,
+                yaw_rad,
+                ..
+            } => modes::Setpoint::Attitude {
+                roll_rad,
+                pitch_rad,
+                yaw_rad: Some(yaw_rad),
+            },
+            Setpoint::Position {
+                altitude_m,
+                yaw_rad,
+                ..
+            } => modes::Setpoint::Altitude {
+                alt_m: altitude_m,
+                yaw_rad,
+            },
+        };
+        if let Err(e) = fc.setpoint(&s, self.last_t_s, &self.params) {
+            self.status(
+                Severity::Warning,
+                &fcs::text::Text::format(format_args!("{e}")),
+            );
+        }
+        self.drain_notices();
+    }
+
+    fn param(&mut self, index: usize, value: f32) {
+        if let Err(e) = self.params.set_index(index, value) {
+            // The GCS side validated it against the same table: this cannot happen unless the
+            // two copies diverged. Say so rather than fly with a silent mismatch.
+            self.status(
+                Severity::Error,
+                &fcs::text::Text::format(format_args!("param not applied: {e}")),
+            );
+            return;
+        }
+        self.detector_params =
+            DetectorParams::from_params(&self.params, self.vehicle.hover_force_n());
+        if let Some(d) = self.dobc.as_mut() {
+            d.set_law(self.params.law());
+            let state = self.last_state.unwrap_or_default();
+            if *d.gains() != self.params.gains() && !d.set_gains(self.params.gains(), &state) {
+                self.status(
+                    Severity::Error,
+                    &fcs::text::Text::from_str_truncated("gains refused for this loop rate"),
+                );
+            }
+        }
+    }
+
+    fn drain_notices(&mut self) {
+        let Some(fc) = self.fc.as_mut() else { return };
+        while let Some(n) = fc.pop_notice() {
+            if let Some(port) = &self.port {
+                port.status_text(fcs_severity(n.severity), &n.text);
+            }
+        }
+    }
+
+    /// One control step at autopilot time `t_s` with the state `state` as received.
+    pub fn step(&mut self, t_s: f64, state: &RigidState) -> PilotStep {
+        self.last_sample_at = Some(Instant::now());
+        let xi = paper_state(state);
+        let (vehicle, start) = (self.vehicle, self.start);
+        let fc = self.fc.get_or_insert_with(|| match start {
+            Start::Mission => FlightControl::new_mission_armed(&vehicle, &xi, t_s),
+            Start::Ground => FlightControl::new(&vehicle, &xi),
+        });
+        let mission_reference = fc.mission_time_s(t_s).map(|tau| self.trajectory.eval(tau));
+        let gcs_silence_s = self
+            .port
+            .as_ref()
+            .and_then(ControlPort::gcs_silence)
+            .map(|d| d.as_secs_f64());
+        let inputs = Inputs {
+            time_s: t_s,
+            state: xi,
+            force_cmd_n: self.last_status.force_n,
+            sim_link_alive: true,
+            gcs_silence_s,
+            mission_reference,
+        };
+        let out = fc.step(&inputs, &self.params);
+        if xi.is_finite() {
+            self.last_state = Some(xi);
+        }
+        self.last_t_s = t_s;
+        let (model, dt_s, gains, law) = (
+            self.model,
+            self.dt_s,
+            self.params.gains(),
+            self.params.law(),
+        );
+        let dobc = self
+            .dobc
+            .get_or_insert_with(|| Dobc::new(model, gains, law, dt_s, &out.control_state));
+        if out.just_armed {
+            dobc.reset_observer(&out.control_state);
+            self.detector.reset();
+        }
+        let status = if out.armed {
+            dobc.step(&out.control_state, &out.reference)
+        } else {
+            StepStatus {
+                force_n: Vec4::zeros(),
+                force_demand_n: Vec4::zeros(),
+                ..StepStatus::default()
+            }
+        };
+        if out.armed {
+            let events =
+                self.detector
+                    .update(t_s, &status.df_hat, &status.force_n, &self.detector_params);
+            for e in events.iter() {
+                let n = e.notice();
+                self.status(fcs_severity(n.severity), &n.text);
+            }
+        } else if out.just_disarmed {
+            self.detector.reset();
+        }
+        self.last_status = status;
+        self.last_mode = out.mode;
+        self.last_armed = out.armed;
+        self.drain_notices();
+        self.publish(t_s, state, &xi, &out, &status);
+        let force_max_n = self.vehicle.force_max_n;
+        let controls = std::array::from_fn(|i| {
+            if out.armed {
+                self.output.to_control(status.force_n[i], force_max_n)
+            } else {
+                0.0
+            }
+        });
+        PilotStep {
+            t_s,
+            state: out.control_state,
+            reference: out.reference,
+            status,
+            controls,
+            armed: out.armed,
+        }
+    }
+
+    fn publish(
+        &mut self,
+        t_s: f64,
+        rigid: &RigidState,
+        xi: &State,
+        out: &modes::Outputs,
+        status: &StepStatus,
+    ) {
+        let t_us = time_usec(t_s);
+        let Some(port) = self.port.as_mut() else {
+            return;
+        };
+        if !port.snapshot_due(t_us) {
+            return;
+        }
+        let flagged = self.detector.flagged();
+        let prearm_ok = self
+            .fc
+            .as_ref()
+            .is_some_and(|fc| fc.prearm_check(&self.params, xi, true).is_ok());
+        let system_state = if !out.armed {
+            SystemState::Standby
+        } else if out.failsafe.is_some() || flagged.iter().any(|f| *f) {
+            SystemState::Critical
+        } else {
+            SystemState::Active
+        };
+        let q = rigid.attitude;
+        let r = &out.reference;
+        port.publish(Snapshot {
+            time_us: t_us,
+            armed: out.armed,
+            mode: px4(out.mode),
+            system_state,
+            landed: landed(out.landed),
+            prearm_ok,
+            sensors_ok: true,
+            attitude_q_wxyz: [q.w, q.i, q.j, q.k],
+            euler_rad: [xi.xi1[0], xi.xi1[1], xi.xi1[2]],
+            rates_frd_rad_s: [
+                rigid.rates_frd_rad_s.x,
+                rigid.rates_frd_rad_s.y,
+                rigid.rates_frd_rad_s.z,
+            ],
+            position_ned_m: [
+                rigid.position_ned_m.x,
+                rigid.position_ned_m.y,
+                rigid.position_ned_m.z,
+            ],
+            velocity_ned_m_s: [
+                rigid.velocity_ned_m_s.x,
+                rigid.velocity_ned_m_s.y,
+                rigid.velocity_ned_m_s.z,
+            ],
+            target_euler_rad: [r.pos[0], r.pos[1], r.pos[2]],
+            target_euler_rate_rad_s: [r.vel[0], r.vel[1], r.vel[2]],
+            target_altitude_m: r.pos[3],
+            target_climb_rate_m_s: r.vel[3],
+            force_cmd_n: [
+                status.force_n[0],
+                status.force_n[1],
+                status.force_n[2],
+                status.force_n[3],
+            ],
+            force_max_n: self.vehicle.force_max_n,
+            df_hat_n: [
+                status.df_hat[0],
+                status.df_hat[1],
+                status.df_hat[2],
+                status.df_hat[3],
+            ],
+            motor_fault: flagged,
+        });
+    }
+}
