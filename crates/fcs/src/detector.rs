@@ -26,24 +26,25 @@ use dobc::Vec4;
 /// Detector settings, in SI, from the parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DetectorParams {
-    /// Loss above which a motor counts as failing [N].
+    /// Loss above which a motor counts as failing \[N\].
     pub trigger_n: f64,
-    /// Persistence above `trigger_n` before a motor is flagged [s].
+    /// Persistence above `trigger_n` before a motor is flagged \[s\].
     pub trigger_s: f64,
-    /// Loss below which a flagged motor counts as recovered [N].
+    /// Loss below which a flagged motor counts as recovered \[N\].
     pub clear_n: f64,
-    /// Persistence below `clear_n` before the flag clears [s].
+    /// Persistence below `clear_n` before the flag clears \[s\].
     pub clear_s: f64,
-    /// Cutoff of the low-pass on ΔF̂ [Hz]; 0 = none.
+    /// Cutoff of the low-pass on ΔF̂ \[Hz\]; 0 = none.
     pub lpf_hz: f64,
-    /// Hover force per motor m g / 4, the reference for fractions when a command is ~0 [N].
+    /// Hover force per motor m g / 4, the reference for fractions when a command is ~0 \[N\].
     pub hover_force_n: f64,
 }
 
 impl DetectorParams {
-    /// From `FD_*` and the hover force per motor `hover_force_n` = m g / 4 [N].
+    /// From `FD_*` and the hover force per motor `hover_force_n` = m g / 4 \[N\].
     pub fn from_params(p: &ParamStore, hover_force_n: f64) -> Self {
-        let trigger_n = (p.f64(Param::FD_LOSS_FRAC) * hover_force_n).max(p.f64(Param::FD_LOSS_MIN_N));
+        let trigger_n =
+            (p.f64(Param::FD_LOSS_FRAC) * hover_force_n).max(p.f64(Param::FD_LOSS_MIN_N));
         Self {
             trigger_n,
             trigger_s: p.f64(Param::FD_TRIG_S),
@@ -63,9 +64,9 @@ pub enum DetectorEvent {
     Detected {
         /// 0-based motor.
         motor_index: usize,
-        /// Autopilot-clock time [s].
+        /// Autopilot-clock time \[s\].
         time_s: f64,
-        /// Estimated lost force −ΔF̂ (filtered) [N].
+        /// Estimated lost force −ΔF̂ (filtered) \[N\].
         loss_n: f64,
         /// Lost fraction of the force commanded to that motor (of the hover force when the
         /// command is below a tenth of it).
@@ -75,9 +76,9 @@ pub enum DetectorEvent {
     Changed {
         /// 0-based motor.
         motor_index: usize,
-        /// Autopilot-clock time [s].
+        /// Autopilot-clock time \[s\].
         time_s: f64,
-        /// Estimated lost force [N].
+        /// Estimated lost force \[N\].
         loss_n: f64,
         /// Lost fraction of the commanded force.
         loss_frac: f64,
@@ -86,7 +87,7 @@ pub enum DetectorEvent {
     Cleared {
         /// 0-based motor.
         motor_index: usize,
-        /// Autopilot-clock time [s].
+        /// Autopilot-clock time \[s\].
         time_s: f64,
     },
 }
@@ -95,7 +96,12 @@ impl DetectorEvent {
     /// The `STATUSTEXT` for this event, e.g. "motor 2: thrust loss 30 % (2.1 N)".
     pub fn notice(&self) -> Notice {
         match *self {
-            DetectorEvent::Detected { motor_index, time_s, loss_n, loss_frac } => Notice {
+            DetectorEvent::Detected {
+                motor_index,
+                time_s,
+                loss_n,
+                loss_frac,
+            } => Notice {
                 time_s,
                 severity: Severity::Critical,
                 text: Text::format(format_args!(
@@ -105,7 +111,12 @@ impl DetectorEvent {
                     loss_n
                 )),
             },
-            DetectorEvent::Changed { motor_index, time_s, loss_n, loss_frac } => Notice {
+            DetectorEvent::Changed {
+                motor_index,
+                time_s,
+                loss_n,
+                loss_frac,
+            } => Notice {
                 time_s,
                 severity: Severity::Warning,
                 text: Text::format(format_args!(
@@ -115,7 +126,10 @@ impl DetectorEvent {
                     loss_n
                 )),
             },
-            DetectorEvent::Cleared { motor_index, time_s } => Notice {
+            DetectorEvent::Cleared {
+                motor_index,
+                time_s,
+            } => Notice {
                 time_s,
                 severity: Severity::Notice,
                 text: Text::format(format_args!("motor {}: thrust recovered", motor_index + 1)),
@@ -164,7 +178,7 @@ impl DetectorEvents {
     }
 }
 
-/// Minimum time between two reports about one flagged motor [s].
+/// Minimum time between two reports about one flagged motor \[s\].
 const CHANGE_REPORT_MIN_S: f64 = 0.5;
 
 /// The detector state: per motor, the filtered loss and the persistence timers.
@@ -200,15 +214,21 @@ impl FaultDetector {
         !self.flagged.iter().any(|f| *f)
     }
 
-    /// The filtered loss per motor, −ΔF̂ low-passed [N] (positive = force lost).
+    /// The filtered loss per motor, −ΔF̂ low-passed \[N\] (positive = force lost).
     pub fn loss_n(&self) -> &Vec4 {
         &self.loss_n
     }
 
-    /// One update at autopilot time `time_s` [s] with the observer's `df_hat_n` [N] and the
-    /// forces commanded at that step `force_cmd_n` [N] (after limiting). Non-finite input or
+    /// One update at autopilot time `time_s` \[s\] with the observer's `df_hat_n` \[N\] and the
+    /// forces commanded at that step `force_cmd_n` \[N\] (after limiting). Non-finite input or
     /// time that does not advance is ignored (state kept, no events). Allocation-free.
-    pub fn update(&mut self, time_s: f64, df_hat_n: &Vec4, force_cmd_n: &Vec4, p: &DetectorParams) -> DetectorEvents {
+    pub fn update(
+        &mut self,
+        time_s: f64,
+        df_hat_n: &Vec4,
+        force_cmd_n: &Vec4,
+        p: &DetectorParams,
+    ) -> DetectorEvents {
         let mut ev = DetectorEvents::default();
         if !time_s.is_finite() || !df_hat_n.iter().all(|v| v.is_finite()) {
             return ev;
@@ -220,13 +240,21 @@ impl FaultDetector {
         };
         let first = self.last_time_s.is_none();
         self.last_time_s = Some(time_s);
-        let alpha = if first || p.lpf_hz <= 0.0 { 1.0 } else { -(-std::f64::consts::TAU * p.lpf_hz * dt).exp_m1() };
+        let alpha = if first || p.lpf_hz <= 0.0 {
+            1.0
+        } else {
+            -(-std::f64::consts::TAU * p.lpf_hz * dt).exp_m1()
+        };
         for i in 0..4 {
             let raw = -df_hat_n[i];
             self.loss_n[i] += alpha * (raw - self.loss_n[i]);
             let loss = self.loss_n[i];
             let cmd = force_cmd_n[i];
-            let base = if cmd.is_finite() && cmd > 0.1 * p.hover_force_n { cmd } else { p.hover_force_n };
+            let base = if cmd.is_finite() && cmd > 0.1 * p.hover_force_n {
+                cmd
+            } else {
+                p.hover_force_n
+            };
             let frac = loss / base;
             if !self.flagged[i] {
                 if loss > p.trigger_n {
@@ -236,7 +264,12 @@ impl FaultDetector {
                         self.below_since_s[i] = None;
                         self.reported_n[i] = loss;
                         self.reported_at_s[i] = time_s;
-                        ev.push(DetectorEvent::Detected { motor_index: i, time_s, loss_n: loss, loss_frac: frac });
+                        ev.push(DetectorEvent::Detected {
+                            motor_index: i,
+                            time_s,
+                            loss_n: loss,
+                            loss_frac: frac,
+                        });
                     }
                 } else {
                     self.above_since_s[i] = None;
@@ -247,7 +280,10 @@ impl FaultDetector {
                     self.flagged[i] = false;
                     self.above_since_s[i] = None;
                     self.below_since_s[i] = None;
-                    ev.push(DetectorEvent::Cleared { motor_index: i, time_s });
+                    ev.push(DetectorEvent::Cleared {
+                        motor_index: i,
+                        time_s,
+                    });
                 }
             } else {
                 self.below_since_s[i] = None;
@@ -257,7 +293,12 @@ impl FaultDetector {
                 {
                     self.reported_n[i] = loss;
                     self.reported_at_s[i] = time_s;
-                    ev.push(DetectorEvent::Changed { motor_index: i, time_s, loss_n: loss, loss_frac: frac });
+                    ev.push(DetectorEvent::Changed {
+                        motor_index: i,
+                        time_s,
+                        loss_n: loss,
+                        loss_frac: frac,
+                    });
                 }
             }
         }
@@ -304,20 +345,34 @@ mod tests {
         }
         assert_eq!(events.len(), 2, "{events:?}");
         match events[0] {
-            DetectorEvent::Detected { motor_index, time_s, loss_n, loss_frac } => {
+            DetectorEvent::Detected {
+                motor_index,
+                time_s,
+                loss_n,
+                loss_frac,
+            } => {
                 assert_eq!(motor_index, 1);
                 assert!((time_s - 0.6).abs() < 1.5e-3, "detected at {time_s}");
                 assert!((loss_n - 2.1).abs() < 1e-12 && (loss_frac - 0.3).abs() < 1e-12);
-                assert_eq!(events[0].notice().text.as_str(), "motor 2: thrust loss 30 % (2.1 N)");
+                assert_eq!(
+                    events[0].notice().text.as_str(),
+                    "motor 2: thrust loss 30 % (2.1 N)"
+                );
             }
             e => panic!("{e:?}"),
         }
         match events[1] {
-            DetectorEvent::Cleared { motor_index: 1, time_s } => assert!((time_s - 2.5).abs() < 1.5e-3),
+            DetectorEvent::Cleared {
+                motor_index: 1,
+                time_s,
+            } => assert!((time_s - 2.5).abs() < 1.5e-3),
             e => panic!("{e:?}"),
         }
         assert!(d.healthy());
-        assert_eq!(events[1].notice().text.as_str(), "motor 2: thrust recovered");
+        assert_eq!(
+            events[1].notice().text.as_str(),
+            "motor 2: thrust recovered"
+        );
     }
 
     #[test]
@@ -325,8 +380,14 @@ mod tests {
         let p = params();
         let mut d = FaultDetector::new();
         d.update(0.0, &Vec4::zeros(), &Vec4::repeat(5.0), &p);
-        assert!(d.update(0.001, &Vec4::repeat(f64::NAN), &Vec4::repeat(5.0), &p).is_empty());
-        assert!(d.update(0.0, &Vec4::repeat(-9.0), &Vec4::repeat(5.0), &p).is_empty());
+        assert!(
+            d.update(0.001, &Vec4::repeat(f64::NAN), &Vec4::repeat(5.0), &p)
+                .is_empty()
+        );
+        assert!(
+            d.update(0.0, &Vec4::repeat(-9.0), &Vec4::repeat(5.0), &p)
+                .is_empty()
+        );
         assert_eq!(*d.loss_n(), Vec4::zeros());
     }
 }

@@ -30,7 +30,9 @@
 //! [`FlightControl::step`].
 
 use crate::params::{Inconsistency, Param, ParamStore};
-use crate::shaper::{Clamped, SetpointError, Shaper, ShaperLimits, align_yaw, euler_from_quaternion};
+use crate::shaper::{
+    Clamped, SetpointError, Shaper, ShaperLimits, align_yaw, euler_from_quaternion,
+};
 use crate::text::{Notice, NoticeQueue, Severity, Text};
 use dobc::{Reference, State, Vec4, Vehicle};
 use std::fmt;
@@ -54,8 +56,14 @@ pub enum FlightMode {
 
 impl FlightMode {
     /// Every mode.
-    pub const ALL: [FlightMode; 6] =
-        [FlightMode::AltCtl, FlightMode::Offboard, FlightMode::Takeoff, FlightMode::Loiter, FlightMode::Mission, FlightMode::Land];
+    pub const ALL: [FlightMode; 6] = [
+        FlightMode::AltCtl,
+        FlightMode::Offboard,
+        FlightMode::Takeoff,
+        FlightMode::Loiter,
+        FlightMode::Mission,
+        FlightMode::Land,
+    ];
 
     /// PX4 (main mode, sub mode).
     pub fn px4_main_sub(self) -> (u8, u8) {
@@ -92,7 +100,10 @@ impl FlightMode {
     /// The mode of a `custom_mode` value (as `MAV_CMD_DO_SET_MODE` param2/param3 or a
     /// heartbeat carry it).
     pub fn from_custom_mode(custom_mode: u32) -> Option<Self> {
-        Self::from_px4(((custom_mode >> 16) & 0xFF) as u8, ((custom_mode >> 24) & 0xFF) as u8)
+        Self::from_px4(
+            ((custom_mode >> 16) & 0xFF) as u8,
+            ((custom_mode >> 24) & 0xFF) as u8,
+        )
     }
 
     /// PX4's name ("ALTCTL", "OFFBOARD", "AUTO.TAKEOFF", ...).
@@ -146,10 +157,10 @@ pub enum Command {
         /// Disarm even in the air.
         force: bool,
     },
-    /// `MAV_CMD_NAV_TAKEOFF`: climb to this altitude above home [m]; `None` (NaN or ≤ 0 on the
+    /// `MAV_CMD_NAV_TAKEOFF`: climb to this altitude above home \[m\]; `None` (NaN or ≤ 0 on the
     /// wire) uses `MIS_TAKEOFF_ALT`.
     Takeoff {
-        /// Altitude above home [m].
+        /// Altitude above home \[m\].
         alt_above_home_m: Option<f64>,
     },
     /// `MAV_CMD_NAV_LAND`.
@@ -166,16 +177,16 @@ pub enum Refusal {
     SimLinkLost,
     /// Prearm: the measured state is not finite.
     StateNotFinite,
-    /// Prearm: the vehicle is moving vertically (|ḣ| above `LNDMC_Z_VEL_MAX`) [m/s].
+    /// Prearm: the vehicle is moving vertically (|ḣ| above `LNDMC_Z_VEL_MAX`) \[m/s\].
     NotLanded {
-        /// Measured climb rate [m/s].
+        /// Measured climb rate \[m/s\].
         climb_rate_m_s: f64,
     },
-    /// Prearm: tilt above `COM_ARM_TILT_MAX` [rad].
+    /// Prearm: tilt above `COM_ARM_TILT_MAX` \[rad\].
     TiltTooLarge {
-        /// Measured tilt [rad].
+        /// Measured tilt \[rad\].
         tilt_rad: f64,
-        /// Limit [rad].
+        /// Limit \[rad\].
         max_rad: f64,
     },
     /// Prearm: parameters inconsistent.
@@ -210,7 +221,9 @@ impl Refusal {
             )),
             Refusal::ParamsInvalid(i) => Text::format(format_args!("prearm: {i}")),
             Refusal::ArmInLand => Text::from_str_truncated("prearm: mode is AUTO.LAND"),
-            Refusal::NoOffboardStream => Text::from_str_truncated("refused: no offboard setpoint stream"),
+            Refusal::NoOffboardStream => {
+                Text::from_str_truncated("refused: no offboard setpoint stream")
+            }
             Refusal::NoMission => Text::from_str_truncated("refused: no mission trajectory"),
             Refusal::NotArmed => Text::from_str_truncated("refused: not armed"),
             Refusal::InAir => Text::from_str_truncated("disarm refused: in air (use force)"),
@@ -231,38 +244,55 @@ impl std::error::Error for Refusal {}
 /// MAVLink messages; [`Setpoint::attitude_from_quaternion`] helps with the quaternion).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Setpoint {
-    /// `SET_ATTITUDE_TARGET`: roll, pitch [rad] and optionally yaw [rad]. Thrust is ignored
+    /// `SET_ATTITUDE_TARGET`: roll, pitch \[rad\] and optionally yaw \[rad\]. Thrust is ignored
     /// (altitude is held by the altitude loop).
     Attitude {
-        /// φ [rad].
+        /// φ \[rad\].
         roll_rad: f64,
-        /// θ [rad].
+        /// θ \[rad\].
         pitch_rad: f64,
-        /// ψ [rad], `None` to keep the yaw target.
+        /// ψ \[rad\], `None` to keep the yaw target.
         yaw_rad: Option<f64>,
     },
-    /// `SET_POSITION_TARGET_LOCAL_NED`: altitude h = −z [m] and optionally yaw [rad]; x, y are
+    /// `SET_POSITION_TARGET_LOCAL_NED`: altitude h = −z \[m\] and optionally yaw \[rad\]; x, y are
     /// not controlled (the paper's vehicle has no horizontal loop).
     Altitude {
-        /// h = −z_NED [m], `None` if the z field is masked out.
+        /// h = −z_NED \[m\], `None` if the z field is masked out.
         alt_m: Option<f64>,
-        /// ψ [rad], `None` if masked out.
+        /// ψ \[rad\], `None` if masked out.
         yaw_rad: Option<f64>,
     },
 }
 
 impl Setpoint {
-    /// An attitude setpoint from a `SET_ATTITUDE_TARGET` quaternion `[w, x, y, z]` (body FRD →
+    /// An attitude setpoint from a `SET_ATTITUDE_TARGET` quaternion `\[w, x, y, z\]` (body FRD →
     /// NED); `with_yaw` false keeps the yaw target (yaw masked).
-    pub fn attitude_from_quaternion(q_wxyz: [f64; 4], with_yaw: bool) -> Result<Self, SetpointError> {
+    pub fn attitude_from_quaternion(
+        q_wxyz: [f64; 4],
+        with_yaw: bool,
+    ) -> Result<Self, SetpointError> {
         let (roll_rad, pitch_rad, yaw) = euler_from_quaternion(q_wxyz)?;
-        Ok(Setpoint::Attitude { roll_rad, pitch_rad, yaw_rad: with_yaw.then_some(yaw) })
+        Ok(Setpoint::Attitude {
+            roll_rad,
+            pitch_rad,
+            yaw_rad: with_yaw.then_some(yaw),
+        })
     }
 
     fn validate(&self) -> Result<(), SetpointError> {
-        let check = |v: f64, what| if v.is_finite() { Ok(()) } else { Err(SetpointError::NonFinite(what)) };
+        let check = |v: f64, what| {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(SetpointError::NonFinite(what))
+            }
+        };
         match *self {
-            Setpoint::Attitude { roll_rad, pitch_rad, yaw_rad } => {
+            Setpoint::Attitude {
+                roll_rad,
+                pitch_rad,
+                yaw_rad,
+            } => {
                 check(roll_rad, "roll")?;
                 check(pitch_rad, "pitch")?;
                 yaw_rad.map_or(Ok(()), |y| check(y, "yaw"))
@@ -288,11 +318,11 @@ pub struct SetpointOutcome {
 /// Inputs of one step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Inputs {
-    /// Autopilot clock [s] (sim time in lockstep).
+    /// Autopilot clock \[s\] (sim time in lockstep).
     pub time_s: f64,
     /// The measured state ξ (as received).
     pub state: State,
-    /// Forces commanded at the previous step [N] (zero while disarmed): the land detector
+    /// Forces commanded at the previous step \[N\] (zero while disarmed): the land detector
     /// looks at their sum.
     pub force_cmd_n: Vec4,
     /// The sim link delivered a state within `COM_SIM_LOSS_T`.
@@ -340,11 +370,11 @@ pub enum Failsafe {
     Altitude,
 }
 
-/// Longest step the shaper is advanced by at once [s]: a gap in the autopilot clock (a stall)
+/// Longest step the shaper is advanced by at once \[s\]: a gap in the autopilot clock (a stall)
 /// does not make the reference jump.
 pub const MAX_STEP_S: f64 = 0.1;
 
-/// Minimum time between two "setpoint clamped" notices [s].
+/// Minimum time between two "setpoint clamped" notices \[s\].
 const CLAMP_NOTICE_MIN_S: f64 = 1.0;
 
 /// The flight control state machine. See the module documentation.
@@ -383,7 +413,11 @@ pub struct FlightControl {
 impl FlightControl {
     /// Disarmed, on the ground, in ALTCTL, at `state` (home = its altitude until arming).
     pub fn new(vehicle: &Vehicle, state: &State) -> Self {
-        let pos = if state.is_finite() { state.xi1 } else { Vec4::zeros() };
+        let pos = if state.is_finite() {
+            state.xi1
+        } else {
+            Vec4::zeros()
+        };
         let shaper = Shaper::at_rest(&pos);
         Self {
             weight_n: vehicle.mass_kg * vehicle.gravity_m_s2,
@@ -448,7 +482,7 @@ impl FlightControl {
         self.landed
     }
 
-    /// Home altitude (the altitude at arming) [m].
+    /// Home altitude (the altitude at arming) \[m\].
     pub fn home_h_m(&self) -> f64 {
         self.home_h_m
     }
@@ -458,13 +492,13 @@ impl FlightControl {
         &self.reference
     }
 
-    /// The shaper's current targets (φ, θ, ψ, h) [rad, rad, rad, m] (for
+    /// The shaper's current targets (φ, θ, ψ, h) \[rad, rad, rad, m\] (for
     /// `POSITION_TARGET_LOCAL_NED` / `ATTITUDE_TARGET`).
     pub fn targets(&self) -> Vec4 {
         self.shaper.targets()
     }
 
-    /// Time into the mission [s] at autopilot time `time_s` when in AUTO.MISSION: evaluate
+    /// Time into the mission \[s\] at autopilot time `time_s` when in AUTO.MISSION: evaluate
     /// the trajectory there and pass it as [`Inputs::mission_reference`].
     pub fn mission_time_s(&self, time_s: f64) -> Option<f64> {
         (self.mode == FlightMode::Mission).then_some(time_s - self.mission_start_s)
@@ -481,12 +515,20 @@ impl FlightControl {
     }
 
     fn notice(&mut self, time_s: f64, severity: Severity, text: Text) {
-        self.notices.push(Notice { time_s, severity, text });
+        self.notices.push(Notice {
+            time_s,
+            severity,
+            text,
+        });
     }
 
     fn limits(&self, p: &ParamStore) -> ShaperLimits {
         let l = ShaperLimits::from_params(p, self.home_h_m);
-        if self.mode == FlightMode::Land { l.with_descent_speed(p.f64(Param::MPC_LAND_SPEED)) } else { l }
+        if self.mode == FlightMode::Land {
+            l.with_descent_speed(p.f64(Param::MPC_LAND_SPEED))
+        } else {
+            l
+        }
     }
 
     fn now(&self) -> f64 {
@@ -494,7 +536,12 @@ impl FlightControl {
     }
 
     /// The prearm checks, in order; the first failing one is returned.
-    pub fn prearm_check(&self, p: &ParamStore, state: &State, sim_link_alive: bool) -> Result<(), Refusal> {
+    pub fn prearm_check(
+        &self,
+        p: &ParamStore,
+        state: &State,
+        sim_link_alive: bool,
+    ) -> Result<(), Refusal> {
         if !sim_link_alive {
             return Err(Refusal::SimLinkLost);
         }
@@ -504,12 +551,17 @@ impl FlightControl {
         p.check().map_err(Refusal::ParamsInvalid)?;
         let climb = state.xi2[3];
         if climb.abs() > p.f64(Param::LNDMC_Z_VEL_MAX) {
-            return Err(Refusal::NotLanded { climb_rate_m_s: climb });
+            return Err(Refusal::NotLanded {
+                climb_rate_m_s: climb,
+            });
         }
         let tilt = tilt_rad(state);
         let max = p.f64(Param::COM_ARM_TILT_MAX);
         if tilt > max {
-            return Err(Refusal::TiltTooLarge { tilt_rad: tilt, max_rad: max });
+            return Err(Refusal::TiltTooLarge {
+                tilt_rad: tilt,
+                max_rad: max,
+            });
         }
         Ok(())
     }
@@ -532,8 +584,12 @@ impl FlightControl {
                 self.prearm_check(p, state, sim_link_alive)?;
                 match self.mode {
                     FlightMode::Land => return Err(Refusal::ArmInLand),
-                    FlightMode::Offboard if !self.stream_alive(time_s, p) => return Err(Refusal::NoOffboardStream),
-                    FlightMode::Mission if !self.mission_available => return Err(Refusal::NoMission),
+                    FlightMode::Offboard if !self.stream_alive(time_s, p) => {
+                        return Err(Refusal::NoOffboardStream);
+                    }
+                    FlightMode::Mission if !self.mission_available => {
+                        return Err(Refusal::NoMission);
+                    }
                     _ => {}
                 }
                 self.armed = true;
@@ -562,7 +618,14 @@ impl FlightControl {
                 if self.in_air && !force {
                     return Err(Refusal::InAir);
                 }
-                self.disarm(time_s, if force { "disarmed (forced)" } else { "disarmed" });
+                self.disarm(
+                    time_s,
+                    if force {
+                        "disarmed (forced)"
+                    } else {
+                        "disarmed"
+                    },
+                );
                 Ok(())
             }
             Command::Takeoff { alt_above_home_m } => {
@@ -572,7 +635,9 @@ impl FlightControl {
                 if !self.armed {
                     return Err(Refusal::NotArmed);
                 }
-                let alt = alt_above_home_m.filter(|a| *a > 0.0).unwrap_or(p.f64(Param::MIS_TAKEOFF_ALT));
+                let alt = alt_above_home_m
+                    .filter(|a| *a > 0.0)
+                    .unwrap_or(p.f64(Param::MIS_TAKEOFF_ALT));
                 self.takeoff_target_m = self.home_h_m + alt;
                 self.set_mode(FlightMode::Takeoff, time_s, p);
                 Ok(())
@@ -586,9 +651,15 @@ impl FlightControl {
             }
             Command::SetMode(mode) => {
                 match mode {
-                    FlightMode::Offboard if !self.stream_alive(time_s, p) => return Err(Refusal::NoOffboardStream),
-                    FlightMode::Mission if !self.mission_available => return Err(Refusal::NoMission),
-                    FlightMode::Takeoff | FlightMode::Land if !self.armed => return Err(Refusal::NotArmed),
+                    FlightMode::Offboard if !self.stream_alive(time_s, p) => {
+                        return Err(Refusal::NoOffboardStream);
+                    }
+                    FlightMode::Mission if !self.mission_available => {
+                        return Err(Refusal::NoMission);
+                    }
+                    FlightMode::Takeoff | FlightMode::Land if !self.armed => {
+                        return Err(Refusal::NotArmed);
+                    }
                     FlightMode::Takeoff => {
                         self.takeoff_target_m = self.home_h_m + p.f64(Param::MIS_TAKEOFF_ALT);
                     }
@@ -601,7 +672,8 @@ impl FlightControl {
     }
 
     fn stream_alive(&self, time_s: f64, p: &ParamStore) -> bool {
-        self.last_setpoint_s.is_some_and(|t| time_s - t <= p.f64(Param::COM_OF_LOSS_T))
+        self.last_setpoint_s
+            .is_some_and(|t| time_s - t <= p.f64(Param::COM_OF_LOSS_T))
     }
 
     /// A mode change by command (clears the failsafe latch) or by a failsafe.
@@ -655,7 +727,11 @@ impl FlightControl {
             }
         }
         if was != mode {
-            self.notice(time_s, Severity::Info, Text::format(format_args!("mode {}", mode.name())));
+            self.notice(
+                time_s,
+                Severity::Info,
+                Text::format(format_args!("mode {}", mode.name())),
+            );
         }
     }
 
@@ -674,11 +750,20 @@ impl FlightControl {
     /// A setpoint at autopilot time `time_s`. Non-finite values are refused (nothing
     /// changes); in OFFBOARD the targets change now, clamped into the envelope; otherwise the
     /// setpoint is recorded (it keeps the stream alive and seeds OFFBOARD on entry).
-    pub fn setpoint(&mut self, sp: &Setpoint, time_s: f64, p: &ParamStore) -> Result<SetpointOutcome, SetpointError> {
+    pub fn setpoint(
+        &mut self,
+        sp: &Setpoint,
+        time_s: f64,
+        p: &ParamStore,
+    ) -> Result<SetpointOutcome, SetpointError> {
         sp.validate()?;
         self.last_setpoint_s = Some(time_s);
         match *sp {
-            Setpoint::Attitude { roll_rad, pitch_rad, yaw_rad } => {
+            Setpoint::Attitude {
+                roll_rad,
+                pitch_rad,
+                yaw_rad,
+            } => {
                 self.pending_attitude = Some((roll_rad, pitch_rad, yaw_rad));
                 if yaw_rad.is_some() {
                     self.pending_yaw = None;
@@ -697,11 +782,17 @@ impl FlightControl {
         let mut clamped = Clamped::default();
         let applied = self.mode == FlightMode::Offboard;
         match *sp {
-            Setpoint::Attitude { roll_rad, pitch_rad, yaw_rad } => {
+            Setpoint::Attitude {
+                roll_rad,
+                pitch_rad,
+                yaw_rad,
+            } => {
                 let (r, pi, _) = crate::shaper::limit_tilt(roll_rad, pitch_rad, lim.tilt_max_rad);
                 clamped.tilt = r != roll_rad || pi != pitch_rad;
                 if applied {
-                    clamped = self.shaper.set_attitude(roll_rad, pitch_rad, yaw_rad, &lim)?;
+                    clamped = self
+                        .shaper
+                        .set_attitude(roll_rad, pitch_rad, yaw_rad, &lim)?;
                 }
             }
             Setpoint::Altitude { alt_m, yaw_rad } => {
@@ -719,7 +810,11 @@ impl FlightControl {
         if clamped.any() && time_s - self.clamp_notice_at_s >= CLAMP_NOTICE_MIN_S {
             self.clamp_notice_at_s = time_s;
             let what = if clamped.tilt { "tilt" } else { "altitude" };
-            self.notice(time_s, Severity::Warning, Text::format(format_args!("setpoint clamped: {what} outside envelope")));
+            self.notice(
+                time_s,
+                Severity::Warning,
+                Text::format(format_args!("setpoint clamped: {what} outside envelope")),
+            );
         }
         Ok(SetpointOutcome { applied, clamped })
     }
@@ -747,7 +842,11 @@ impl FlightControl {
         // Sim link.
         if !inputs.sim_link_alive && !self.sim_lost_reported {
             self.sim_lost_reported = true;
-            self.notice(t, Severity::Critical, Text::from_str_truncated("sim link lost"));
+            self.notice(
+                t,
+                Severity::Critical,
+                Text::from_str_truncated("sim link lost"),
+            );
         } else if inputs.sim_link_alive && self.sim_lost_reported {
             self.sim_lost_reported = false;
             self.notice(t, Severity::Info, Text::from_str_truncated("sim link back"));
@@ -764,7 +863,11 @@ impl FlightControl {
         }
 
         let h_rel = state.xi1[3] - self.home_h_m;
-        if state_ok && !self.in_air && h_rel > p.f64(Param::LNDMC_ALT_GND) && self.touched_down_at_s.is_none() {
+        if state_ok
+            && !self.in_air
+            && h_rel > p.f64(Param::LNDMC_ALT_GND)
+            && self.touched_down_at_s.is_none()
+        {
             self.in_air = true;
             self.landed = match self.mode {
                 FlightMode::Takeoff => LandedState::Takeoff,
@@ -779,13 +882,19 @@ impl FlightControl {
 
         // Mode behaviour.
         match self.mode {
-            FlightMode::Takeoff => {
-                if self.shaper.axis(3).is_settled(0.0) && self.shaper.axis(3).x >= self.takeoff_target_m.min(self.limits(p).alt_max_m) - 1e-9 {
-                    self.notice(t, Severity::Info, Text::from_str_truncated("takeoff complete"));
-                    self.enter_mode(FlightMode::AltCtl, t, p);
-                    if self.in_air {
-                        self.landed = LandedState::InAir;
-                    }
+            FlightMode::Takeoff
+                if self.shaper.axis(3).is_settled(0.0)
+                    && self.shaper.axis(3).x
+                        >= self.takeoff_target_m.min(self.limits(p).alt_max_m) - 1e-9 =>
+            {
+                self.notice(
+                    t,
+                    Severity::Info,
+                    Text::from_str_truncated("takeoff complete"),
+                );
+                self.enter_mode(FlightMode::AltCtl, t, p);
+                if self.in_air {
+                    self.landed = LandedState::InAir;
                 }
             }
             FlightMode::Land => {
@@ -796,7 +905,8 @@ impl FlightControl {
                     }
                 } else if state_ok {
                     let slow = state.xi2[3].abs() < p.f64(Param::LNDMC_Z_VEL_MAX);
-                    let low_thrust = inputs.force_cmd_n.sum() < p.f64(Param::LNDMC_THR_FRAC) * self.weight_n;
+                    let low_thrust =
+                        inputs.force_cmd_n.sum() < p.f64(Param::LNDMC_THR_FRAC) * self.weight_n;
                     if !self.in_air || (slow && low_thrust) {
                         let since = *self.touchdown_since_s.get_or_insert(t);
                         if !self.in_air || t - since >= p.f64(Param::LNDMC_TRIG_S) {
@@ -814,7 +924,11 @@ impl FlightControl {
             }
             _ => {}
         }
-        if self.armed && !self.in_air && self.mode != FlightMode::Takeoff && self.touched_down_at_s.is_none() {
+        if self.armed
+            && !self.in_air
+            && self.mode != FlightMode::Takeoff
+            && self.touched_down_at_s.is_none()
+        {
             let prflt = p.f64(Param::COM_DISARM_PRFLT);
             if prflt > 0.0 && t - self.armed_at_s >= prflt {
                 self.disarm(t, "disarmed: no takeoff");
@@ -846,7 +960,11 @@ impl FlightControl {
                 },
                 None => {
                     // The trajectory ended or went away: hold from where it left us.
-                    self.notice(t, Severity::Warning, Text::from_str_truncated("mission ended: holding"));
+                    self.notice(
+                        t,
+                        Severity::Warning,
+                        Text::from_str_truncated("mission ended: holding"),
+                    );
                     self.enter_mode(FlightMode::AltCtl, t, p);
                     self.shaper.reference()
                 }
@@ -889,7 +1007,9 @@ impl FlightControl {
                         tilt.to_degrees(),
                         tilt_max.to_degrees()
                     )),
-                    _ => Text::format(format_args!("failsafe: altitude {h_rel:.1} m > {alt_max:.1} m{action}")),
+                    _ => Text::format(format_args!(
+                        "failsafe: altitude {h_rel:.1} m > {alt_max:.1} m{action}"
+                    )),
                 };
                 self.notice(t, Severity::Critical, text);
                 match act {
@@ -907,12 +1027,27 @@ impl FlightControl {
             self.notice(
                 t,
                 Severity::Critical,
-                Text::from_str_truncated(if land { "failsafe: offboard lost, landing" } else { "failsafe: offboard lost, holding" }),
+                Text::from_str_truncated(if land {
+                    "failsafe: offboard lost, landing"
+                } else {
+                    "failsafe: offboard lost, holding"
+                }),
             );
-            self.failsafe_mode(Failsafe::OffboardLoss, if land { FlightMode::Land } else { FlightMode::AltCtl }, t, p);
+            self.failsafe_mode(
+                Failsafe::OffboardLoss,
+                if land {
+                    FlightMode::Land
+                } else {
+                    FlightMode::AltCtl
+                },
+                t,
+                p,
+            );
         }
         // GCS links.
-        let lost = inputs.gcs_silence_s.is_some_and(|s| !(s <= p.f64(Param::COM_DL_LOSS_T)));
+        let lost = inputs
+            .gcs_silence_s
+            .is_some_and(|s| s.is_nan() || s > p.f64(Param::COM_DL_LOSS_T));
         if lost && !self.gcs_loss_latched {
             self.gcs_loss_latched = true;
             let act = p.value(Param::NAV_DLL_ACT) as i32;
@@ -921,14 +1056,26 @@ impl FlightControl {
                 self.notice(
                     t,
                     Severity::Critical,
-                    Text::from_str_truncated(if land { "failsafe: GCS link lost, landing" } else { "failsafe: GCS link lost, holding" }),
+                    Text::from_str_truncated(if land {
+                        "failsafe: GCS link lost, landing"
+                    } else {
+                        "failsafe: GCS link lost, holding"
+                    }),
                 );
-                let to = if land { FlightMode::Land } else { FlightMode::AltCtl };
+                let to = if land {
+                    FlightMode::Land
+                } else {
+                    FlightMode::AltCtl
+                };
                 if self.mode != to {
                     self.failsafe_mode(Failsafe::GcsLoss, to, t, p);
                 }
             } else {
-                self.notice(t, Severity::Warning, Text::from_str_truncated("GCS link lost"));
+                self.notice(
+                    t,
+                    Severity::Warning,
+                    Text::from_str_truncated("GCS link lost"),
+                );
             }
         } else if !lost && self.gcs_loss_latched {
             self.gcs_loss_latched = false;
@@ -957,9 +1104,11 @@ impl FlightControl {
     }
 }
 
-/// Tilt of the body z axis from the vertical, acos(cos φ cos θ) [rad].
+/// Tilt of the body z axis from the vertical, acos(cos φ cos θ) \[rad\].
 pub fn tilt_rad(state: &State) -> f64 {
-    (state.xi1[0].cos() * state.xi1[1].cos()).clamp(-1.0, 1.0).acos()
+    (state.xi1[0].cos() * state.xi1[1].cos())
+        .clamp(-1.0, 1.0)
+        .acos()
 }
 
 /// C² blend from reference `a` to `b` over `duration_s`, at `tau_s` into it, with the quintic

@@ -15,9 +15,9 @@ use std::fmt;
 /// What kind of number a parameter holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ParamKind {
-    /// Any finite value in `[min, max]`.
+    /// Any finite value in `\[min, max\]`.
     Float,
-    /// A whole number in `[min, max]`.
+    /// A whole number in `\[min, max\]`.
     Integer,
     /// One of the listed whole numbers, with what each means.
     Enum(&'static [(i32, &'static str)]),
@@ -65,7 +65,10 @@ impl ParamDef {
             }
         }
         if !(self.min..=self.max).contains(&value) {
-            return Err(ParamRefusal::OutOfRange { min: self.min, max: self.max });
+            return Err(ParamRefusal::OutOfRange {
+                min: self.min,
+                max: self.max,
+            });
         }
         Ok(())
     }
@@ -95,10 +98,17 @@ macro_rules! params {
 
 use ParamKind::{Enum, Float};
 
-const OFF_ON: &[(i32, &str)] = &[(0, "off: plain backstepping, observer as monitor"), (1, "on: composite DOBC law")];
+const OFF_ON: &[(i32, &str)] = &[
+    (0, "off: plain backstepping, observer as monitor"),
+    (1, "on: composite DOBC law"),
+];
 const OBL_ACT: &[(i32, &str)] = &[(0, "land"), (1, "hold (ALTCTL)")];
 const DLL_ACT: &[(i32, &str)] = &[(0, "disabled"), (1, "hold (ALTCTL)"), (3, "land")];
-const ENV_ACT: &[(i32, &str)] = &[(0, "warn only"), (1, "recover: hold level (ALTCTL)"), (2, "land")];
+const ENV_ACT: &[(i32, &str)] = &[
+    (0, "warn only"),
+    (1, "recover: hold level (ALTCTL)"),
+    (2, "land"),
+];
 
 params! {
     DOBC_EN: "", 0.0, 1.0, 1.0, Enum(OFF_ON), true,
@@ -148,7 +158,7 @@ params! {
     COM_OBL_ACT: "", 0.0, 1.0, 1.0, Enum(OBL_ACT), true, "Failsafe: action when the OFFBOARD stream is lost (PX4 numbering: 0 land, 1 hold).";
     COM_DL_LOSS_T: "s", 0.5, 300.0, 10.0, Float, true, "Failsafe: all GCS links silent this long (wall clock, measured by the autopilot) triggers NAV_DLL_ACT.";
     NAV_DLL_ACT: "", 0.0, 3.0, 1.0, Enum(DLL_ACT), true, "Failsafe: action on GCS link loss, in the air (PX4 numbering: 0 disabled, 1 hold, 3 land).";
-    FS_TILT_MAX: "rad", 0.1, 1.5, 1.0472, Float, true, "Failsafe: measured tilt acos(cos φ cos θ) beyond this triggers FS_ENV_ACT. Must exceed MPC_TILTMAX_AIR.";
+    FS_TILT_MAX: "rad", 0.1, 1.5, std::f32::consts::FRAC_PI_3, Float, true, "Failsafe: measured tilt acos(cos φ cos θ) beyond this triggers FS_ENV_ACT. Must exceed MPC_TILTMAX_AIR.";
     FS_ALT_MAX: "m", 1.0, 10000.0, 100.0, Float, true, "Failsafe: measured altitude above home beyond this triggers FS_ENV_ACT.";
     FS_ENV_ACT: "", 0.0, 2.0, 1.0, Enum(ENV_ACT), true, "Failsafe: action when the tilt or altitude envelope is exceeded (0 warn, 1 recover by holding level, 2 land).";
     COM_SIM_LOSS_T: "s", 0.005, 10.0, 0.1, Float, true, "Sim link: no state from the plant for this long (as measured by the autopilot) means the link is lost; arming is refused.";
@@ -178,7 +188,7 @@ pub enum ParamRefusal {
     Unknown,
     /// NaN or infinite.
     NotFinite,
-    /// Outside `[min, max]`.
+    /// Outside `\[min, max\]`.
     OutOfRange {
         /// Smallest accepted value.
         min: f32,
@@ -247,7 +257,11 @@ pub struct Inconsistency {
 
 impl fmt::Display for Inconsistency {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{} must be < {}", PARAMS[self.lower as usize].name, PARAMS[self.upper as usize].name)
+        write!(
+            f,
+            "{} must be < {}",
+            PARAMS[self.lower as usize].name, PARAMS[self.upper as usize].name
+        )
     }
 }
 
@@ -266,7 +280,9 @@ impl Default for ParamStore {
 impl ParamStore {
     /// Every parameter at its default.
     pub fn new() -> Self {
-        Self { values: PARAMS.iter().map(|d| d.default).collect() }
+        Self {
+            values: PARAMS.iter().map(|d| d.default).collect(),
+        }
     }
 
     /// The value of `p`.
@@ -293,7 +309,11 @@ impl ParamStore {
     /// keeps the old value and says why.
     pub fn set(&mut self, name: &str, value: f32) -> Result<f32, ParamError> {
         let Some(i) = index_of(name) else {
-            return Err(ParamError { name: name.to_owned(), old: None, reason: ParamRefusal::Unknown });
+            return Err(ParamError {
+                name: name.to_owned(),
+                old: None,
+                reason: ParamRefusal::Unknown,
+            });
         };
         self.set_index(i, value)
     }
@@ -301,10 +321,18 @@ impl ParamStore {
     /// [`ParamStore::set`] by index.
     pub fn set_index(&mut self, index: usize, value: f32) -> Result<f32, ParamError> {
         let Some(def) = PARAMS.get(index) else {
-            return Err(ParamError { name: format!("#{index}"), old: None, reason: ParamRefusal::Unknown });
+            return Err(ParamError {
+                name: format!("#{index}"),
+                old: None,
+                reason: ParamRefusal::Unknown,
+            });
         };
         let old = self.values[index];
-        def.check(value).map_err(|reason| ParamError { name: def.name.to_owned(), old: Some(old), reason })?;
+        def.check(value).map_err(|reason| ParamError {
+            name: def.name.to_owned(),
+            old: Some(old),
+            reason,
+        })?;
         self.values[index] = value;
         Ok(old)
     }
@@ -316,7 +344,10 @@ impl ParamStore {
 
     /// `(index, declaration, value)` for every parameter, in index order.
     pub fn iter(&self) -> impl Iterator<Item = (usize, &'static ParamDef, f32)> + '_ {
-        PARAMS.iter().enumerate().map(|(i, d)| (i, d, self.values[i]))
+        PARAMS
+            .iter()
+            .enumerate()
+            .map(|(i, d)| (i, d, self.values[i]))
     }
 
     /// Number of parameters.
@@ -348,7 +379,11 @@ impl ParamStore {
 
     /// The control law selected by `DOBC_EN`.
     pub fn law(&self) -> dobc::Law {
-        if self.value(Param::DOBC_EN) >= 0.5 { dobc::Law::Dobc } else { dobc::Law::Backstepping }
+        if self.value(Param::DOBC_EN) >= 0.5 {
+            dobc::Law::Dobc
+        } else {
+            dobc::Law::Backstepping
+        }
     }
 
     /// Cross-parameter consistency: the shaping envelope inside the failsafe envelope, the
@@ -400,16 +435,24 @@ impl ParamStore {
         let mut lines = text.lines();
         match lines.next() {
             Some(TEXT_HEADER) => {}
-            Some(l) if l.starts_with(TEXT_HEADER_STEM) => return Err(LoadError::UnsupportedVersion(l.to_owned())),
+            Some(l) if l.starts_with(TEXT_HEADER_STEM) => {
+                return Err(LoadError::UnsupportedVersion(l.to_owned()));
+            }
             Some(_) => return Err(LoadError::BadHeader),
             None => return Err(LoadError::Empty),
         }
         // The checksum line must be the last non-empty line.
         let trimmed = text.trim_end_matches(['\n', '\r']);
-        let Some(pos) = trimmed.rfind('\n') else { return Err(LoadError::MissingChecksum) };
+        let Some(pos) = trimmed.rfind('\n') else {
+            return Err(LoadError::MissingChecksum);
+        };
         let last = &trimmed[pos + 1..];
-        let Some(hex) = last.strip_prefix(CRC_PREFIX) else { return Err(LoadError::MissingChecksum) };
-        let Ok(stored) = u32::from_str_radix(hex.trim(), 16) else { return Err(LoadError::MissingChecksum) };
+        let Some(hex) = last.strip_prefix(CRC_PREFIX) else {
+            return Err(LoadError::MissingChecksum);
+        };
+        let Ok(stored) = u32::from_str_radix(hex.trim(), 16) else {
+            return Err(LoadError::MissingChecksum);
+        };
         let body = &text[..pos + 1];
         let actual = crc32(body.as_bytes());
         if actual != stored {
@@ -425,20 +468,36 @@ impl ParamStore {
             }
             let mut it = line.split_whitespace();
             let (Some(name), Some(value), None) = (it.next(), it.next(), it.next()) else {
-                report.problems.push(LoadProblem { line: line_no, name: String::new(), what: LoadProblemKind::Malformed });
+                report.problems.push(LoadProblem {
+                    line: line_no,
+                    name: String::new(),
+                    what: LoadProblemKind::Malformed,
+                });
                 continue;
             };
             let Some(i) = index_of(name) else {
-                report.problems.push(LoadProblem { line: line_no, name: name.to_owned(), what: LoadProblemKind::Unknown });
+                report.problems.push(LoadProblem {
+                    line: line_no,
+                    name: name.to_owned(),
+                    what: LoadProblemKind::Unknown,
+                });
                 continue;
             };
             if seen[i] {
-                report.problems.push(LoadProblem { line: line_no, name: name.to_owned(), what: LoadProblemKind::Duplicate });
+                report.problems.push(LoadProblem {
+                    line: line_no,
+                    name: name.to_owned(),
+                    what: LoadProblemKind::Duplicate,
+                });
                 continue;
             }
             seen[i] = true;
             let Ok(v) = value.parse::<f32>() else {
-                report.problems.push(LoadProblem { line: line_no, name: name.to_owned(), what: LoadProblemKind::Malformed });
+                report.problems.push(LoadProblem {
+                    line: line_no,
+                    name: name.to_owned(),
+                    what: LoadProblemKind::Malformed,
+                });
                 continue;
             };
             match self.set_index(i, v) {
@@ -534,10 +593,19 @@ impl fmt::Display for LoadError {
         match self {
             LoadError::Empty => write!(f, "parameter file is empty"),
             LoadError::BadHeader => write!(f, "parameter file does not start with `{TEXT_HEADER}`"),
-            LoadError::UnsupportedVersion(h) => write!(f, "parameter file format `{h}` is not supported (expected `{TEXT_HEADER}`)"),
-            LoadError::MissingChecksum => write!(f, "parameter file has no final `{CRC_PREFIX}` line: truncated"),
+            LoadError::UnsupportedVersion(h) => write!(
+                f,
+                "parameter file format `{h}` is not supported (expected `{TEXT_HEADER}`)"
+            ),
+            LoadError::MissingChecksum => write!(
+                f,
+                "parameter file has no final `{CRC_PREFIX}` line: truncated"
+            ),
             LoadError::ChecksumMismatch { stored, actual } => {
-                write!(f, "parameter file checksum {stored:08x} does not match its content ({actual:08x}): torn or edited")
+                write!(
+                    f,
+                    "parameter file checksum {stored:08x} does not match its content ({actual:08x}): torn or edited"
+                )
             }
         }
     }
@@ -616,10 +684,23 @@ mod tests {
             assert_eq!(*p as usize, i);
         }
         for d in PARAMS {
-            assert!(d.name.len() <= 16 && d.name.is_ascii(), "{} is longer than 16 chars", d.name);
-            assert!(d.min <= d.default && d.default <= d.max, "{} default outside its range", d.name);
+            assert!(
+                d.name.len() <= 16 && d.name.is_ascii(),
+                "{} is longer than 16 chars",
+                d.name
+            );
+            assert!(
+                d.min <= d.default && d.default <= d.max,
+                "{} default outside its range",
+                d.name
+            );
             assert_eq!(d.check(d.default), Ok(()), "{} default refused", d.name);
-            assert_eq!(PARAMS.iter().filter(|o| o.name == d.name).count(), 1, "{} declared twice", d.name);
+            assert_eq!(
+                PARAMS.iter().filter(|o| o.name == d.name).count(),
+                1,
+                "{} declared twice",
+                d.name
+            );
         }
         assert_eq!(ParamStore::new().check(), Ok(()));
     }
@@ -637,7 +718,9 @@ mod tests {
         }
         let g = p.gains();
         let paper = dobc::Gains::paper();
-        assert!((g.k1 - paper.k1).amax() < 1e-7 && (g.k2 - paper.k2).amax() < 1e-7 && g.a == paper.a);
+        assert!(
+            (g.k1 - paper.k1).amax() < 1e-7 && (g.k2 - paper.k2).amax() < 1e-7 && g.a == paper.a
+        );
         assert_eq!(p.law(), dobc::Law::Dobc);
     }
 
@@ -647,9 +730,20 @@ mod tests {
         for (name, v, want) in [
             ("DOBC_A1", f32::NAN, ParamRefusal::NotFinite),
             ("DOBC_A1", f32::INFINITY, ParamRefusal::NotFinite),
-            ("DOBC_A1", -1.0, ParamRefusal::OutOfRange { min: 0.1, max: 500.0 }),
+            (
+                "DOBC_A1",
+                -1.0,
+                ParamRefusal::OutOfRange {
+                    min: 0.1,
+                    max: 500.0,
+                },
+            ),
             ("DOBC_EN", 0.5, ParamRefusal::NotInteger),
-            ("NAV_DLL_ACT", 2.0, ParamRefusal::NotAllowed { options: DLL_ACT }),
+            (
+                "NAV_DLL_ACT",
+                2.0,
+                ParamRefusal::NotAllowed { options: DLL_ACT },
+            ),
         ] {
             let before = p.get(name).unwrap();
             let e = p.set(name, v).unwrap_err();
@@ -673,7 +767,10 @@ mod tests {
         let t = p.to_text();
         let (q, r) = ParamStore::from_text(&t).unwrap();
         assert_eq!(q, p);
-        assert_eq!((r.applied, r.missing, r.problems.len()), (PARAMS.len(), 0, 0));
+        assert_eq!(
+            (r.applied, r.missing, r.problems.len()),
+            (PARAMS.len(), 0, 0)
+        );
     }
 
     #[test]
@@ -684,13 +781,24 @@ mod tests {
         // Every strict prefix (a write cut short) is refused and changes nothing.
         for cut in [0, 5, t.len() / 2, t.len() - 3, t.len() - 12] {
             let mut q = ParamStore::new();
-            assert!(q.load_text(&t[..cut]).is_err(), "prefix of {cut} bytes accepted");
+            assert!(
+                q.load_text(&t[..cut]).is_err(),
+                "prefix of {cut} bytes accepted"
+            );
             assert_eq!(q, ParamStore::new());
         }
         // A flipped digit in the body.
         let torn = t.replacen("DOBC_A3 20", "DOBC_A3 21", 1);
-        assert!(matches!(ParamStore::from_text(&torn), Err(LoadError::ChecksumMismatch { .. })));
-        assert_eq!(ParamStore::from_text("# ftquad parameters v9\n"), Err(LoadError::UnsupportedVersion("# ftquad parameters v9".into())));
+        assert!(matches!(
+            ParamStore::from_text(&torn),
+            Err(LoadError::ChecksumMismatch { .. })
+        ));
+        assert_eq!(
+            ParamStore::from_text("# ftquad parameters v9\n"),
+            Err(LoadError::UnsupportedVersion(
+                "# ftquad parameters v9".into()
+            ))
+        );
     }
 
     #[test]
@@ -703,13 +811,23 @@ mod tests {
         assert_eq!(p.get("DOBC_A1"), Some(10.0));
         assert_eq!(p.get("CTL_K1_R"), Some(2.0));
         assert_eq!(r.applied, 2);
-        let kinds: Vec<_> = r.problems.iter().map(|x| (x.line, x.what.clone())).collect();
+        let kinds: Vec<_> = r
+            .problems
+            .iter()
+            .map(|x| (x.line, x.what.clone()))
+            .collect();
         assert_eq!(
             kinds,
             vec![
                 (3, LoadProblemKind::Unknown),
                 (4, LoadProblemKind::Refused(ParamRefusal::NotFinite)),
-                (5, LoadProblemKind::Refused(ParamRefusal::OutOfRange { min: 0.01, max: 50.0 })),
+                (
+                    5,
+                    LoadProblemKind::Refused(ParamRefusal::OutOfRange {
+                        min: 0.01,
+                        max: 50.0
+                    })
+                ),
                 (7, LoadProblemKind::Duplicate),
                 (8, LoadProblemKind::Malformed),
             ]

@@ -55,20 +55,36 @@ pub struct AxisLimits {
 impl AxisLimits {
     /// Symmetric limits.
     pub fn symmetric(vel_max: f64, acc_max: f64, jerk_max: f64) -> Self {
-        Self { vel_pos_max: vel_max, vel_neg_max: vel_max, acc_pos_max: acc_max, acc_neg_max: acc_max, jerk_max }
+        Self {
+            vel_pos_max: vel_max,
+            vel_neg_max: vel_max,
+            acc_pos_max: acc_max,
+            acc_neg_max: acc_max,
+            jerk_max,
+        }
     }
 
     /// True when every limit is finite and > 0.
     pub fn is_valid(&self) -> bool {
-        [self.vel_pos_max, self.vel_neg_max, self.acc_pos_max, self.acc_neg_max, self.jerk_max]
-            .iter()
-            .all(|v| v.is_finite() && *v > 0.0)
+        [
+            self.vel_pos_max,
+            self.vel_neg_max,
+            self.acc_pos_max,
+            self.acc_neg_max,
+            self.jerk_max,
+        ]
+        .iter()
+        .all(|v| v.is_finite() && *v > 0.0)
     }
 }
 
 /// Exact integration of constant jerk `j` over `t`: (x, v, a) → (x, v, a).
 fn integrate(x: f64, v: f64, a: f64, j: f64, t: f64) -> (f64, f64, f64) {
-    (x + v * t + a * t * t / 2.0 + j * t * t * t / 6.0, v + a * t + j * t * t / 2.0, a + j * t)
+    (
+        x + v * t + a * t * t / 2.0 + j * t * t * t / 6.0,
+        v + a * t + j * t * t / 2.0,
+        a + j * t,
+    )
 }
 
 /// Velocity once the acceleration has been brought to zero at full jerk: `v + a|a|/(2J)`.
@@ -94,7 +110,14 @@ fn brake_displacement(v: f64, a: f64, lim: &AxisLimits) -> f64 {
 
 /// Braking displacement when a negative acceleration phase (peak magnitude ≤ `acc_max`) is
 /// needed: v + a|a|/(2J) > 0. `mirrored` says the caller negated the axis (for recursion).
-fn decel_displacement(v: f64, a: f64, acc_max: f64, j: f64, lim: &AxisLimits, mirrored: bool) -> f64 {
+fn decel_displacement(
+    v: f64,
+    a: f64,
+    acc_max: f64,
+    j: f64,
+    lim: &AxisLimits,
+    mirrored: bool,
+) -> f64 {
     if a < -acc_max {
         // Beyond the limit (the limit was just lowered): first bring a back to −acc_max.
         let t = (-acc_max - a) / j;
@@ -130,7 +153,7 @@ const SNAP_JERK_FRACTION: f64 = 1e-3;
 /// Iterations of the bisections in [`Axis::step`] (resolution 2⁻⁶⁰ of the jerk range).
 const BISECTIONS: usize = 60;
 
-/// Largest `j` in `[lo, hi]` with `f(j) ≤ 0`, for `f` non-decreasing (returns `lo` if none).
+/// Largest `j` in `\[lo, hi\]` with `f(j) ≤ 0`, for `f` non-decreasing (returns `lo` if none).
 fn last_nonpositive(lo: f64, hi: f64, f: impl Fn(f64) -> f64) -> f64 {
     if f(hi) <= 0.0 {
         return hi;
@@ -146,7 +169,7 @@ fn last_nonpositive(lo: f64, hi: f64, f: impl Fn(f64) -> f64) -> f64 {
     a
 }
 
-/// Smallest `j` in `[lo, hi]` with `f(j) ≥ 0`, for `f` non-decreasing (returns `hi` if none).
+/// Smallest `j` in `\[lo, hi\]` with `f(j) ≥ 0`, for `f` non-decreasing (returns `hi` if none).
 fn first_nonnegative(lo: f64, hi: f64, f: impl Fn(f64) -> f64) -> f64 {
     if f(lo) >= 0.0 {
         return lo;
@@ -180,13 +203,13 @@ fn cruise_entry(v: f64, a: f64, v_cruise: f64, dt: f64, jerk_max: f64) -> Option
 /// One jerk-limited axis: state (x, v, a) and a target position.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Axis {
-    /// Position [axis unit].
+    /// Position \[axis unit\].
     pub x: f64,
-    /// Velocity [unit/s].
+    /// Velocity \[unit/s\].
     pub v: f64,
-    /// Acceleration [unit/s²].
+    /// Acceleration \[unit/s²\].
     pub a: f64,
-    /// Jerk applied over the last step [unit/s³].
+    /// Jerk applied over the last step \[unit/s³\].
     pub jerk: f64,
     target: f64,
 }
@@ -194,15 +217,27 @@ pub struct Axis {
 impl Axis {
     /// At rest at `x`, targeting `x`.
     pub fn at_rest(x: f64) -> Self {
-        Self { x, v: 0.0, a: 0.0, jerk: 0.0, target: x }
+        Self {
+            x,
+            v: 0.0,
+            a: 0.0,
+            jerk: 0.0,
+            target: x,
+        }
     }
 
     /// Continuing from a moving state (x, v, a), targeting its own position.
     pub fn moving(x: f64, v: f64, a: f64) -> Self {
-        Self { x, v, a, jerk: 0.0, target: x }
+        Self {
+            x,
+            v,
+            a,
+            jerk: 0.0,
+            target: x,
+        }
     }
 
-    /// The target [axis unit].
+    /// The target \[axis unit\].
     pub fn target(&self) -> f64 {
         self.target
     }
@@ -224,7 +259,7 @@ impl Axis {
         (self.x - self.target).abs() <= tol && self.v.abs() <= tol && self.a.abs() <= tol
     }
 
-    /// The 3-step dead-beat jerk sequence to (target, 0, 0), if it exists within `[lo, hi]`,
+    /// The 3-step dead-beat jerk sequence to (target, 0, 0), if it exists within `\[lo, hi\]`,
     /// keeps v and a inside `lim`, and does not cross the target before arriving.
     fn deadbeat(&self, dt: f64, lo: f64, hi: f64, lim: &AxisLimits) -> Option<[f64; 3]> {
         let e0 = self.x - self.target;
@@ -246,7 +281,11 @@ impl Axis {
                 return None;
             }
             z = integrate(z.0, z.1, z.2, js[k], dt);
-            if z.1 > lim.vel_pos_max || z.1 < -lim.vel_neg_max || z.2 > lim.acc_pos_max || z.2 < -lim.acc_neg_max {
+            if z.1 > lim.vel_pos_max
+                || z.1 < -lim.vel_neg_max
+                || z.2 > lim.acc_pos_max
+                || z.2 < -lim.acc_neg_max
+            {
                 return None;
             }
             if k < 2 && z.0 * e0.signum() < -crossing_tol {
@@ -256,7 +295,7 @@ impl Axis {
         Some([js[0], js[1], js[2]])
     }
 
-    /// Advances by `dt_s` [s] (> 0) under `lim` and returns the jerk applied. Allocation-free.
+    /// Advances by `dt_s` \[s\] (> 0) under `lim` and returns the jerk applied. Allocation-free.
     ///
     /// The jerk is chosen in three stages: (1) the range that keeps a within its limits next
     /// sample (or full jerk back toward them if a is outside, e.g. after a limit was lowered);
@@ -330,14 +369,14 @@ impl Axis {
     }
 }
 
-/// Wraps an angle into (−π, π] [rad].
+/// Wraps an angle into (−π, π] \[rad\].
 pub fn wrap_pi(angle_rad: f64) -> f64 {
     let w = angle_rad - TAU * (angle_rad / TAU).round();
     if w <= -PI { w + TAU } else { w }
 }
 
 /// The measured yaw shifted by a multiple of 2π to lie within π of the reference yaw, so that
-/// S1 = ψ − ψd (eq. 26) is the short angle between them [rad].
+/// S1 = ψ − ψd (eq. 26) is the short angle between them \[rad\].
 pub fn align_yaw(measured_rad: f64, reference_rad: f64) -> f64 {
     reference_rad + wrap_pi(measured_rad - reference_rad)
 }
@@ -347,17 +386,17 @@ pub fn align_yaw(measured_rad: f64, reference_rad: f64) -> f64 {
 pub struct ShaperLimits {
     /// Per-axis rate, acceleration and jerk limits (φ, θ, ψ, h).
     pub axes: [AxisLimits; 4],
-    /// Largest |φ|, |θ| and combined tilt acos(cos φ cos θ) of a target [rad].
+    /// Largest |φ|, |θ| and combined tilt acos(cos φ cos θ) of a target \[rad\].
     pub tilt_max_rad: f64,
-    /// Lowest altitude target [m] (home).
+    /// Lowest altitude target \[m\] (home).
     pub alt_min_m: f64,
-    /// Highest altitude target [m] (home + `SHP_ALT_MAX`).
+    /// Highest altitude target \[m\] (home + `SHP_ALT_MAX`).
     pub alt_max_m: f64,
 }
 
 impl ShaperLimits {
     /// The envelope from the parameters (see the module doc) with altitudes relative to
-    /// `home_h_m` [m].
+    /// `home_h_m` \[m\].
     pub fn from_params(p: &ParamStore, home_h_m: f64) -> Self {
         use Param::*;
         let rp_acc = p.f64(SHP_RP_ACC_MAX);
@@ -366,7 +405,11 @@ impl ShaperLimits {
             axes: [
                 AxisLimits::symmetric(p.f64(MC_ROLLRATE_MAX), rp_acc, rp_jerk),
                 AxisLimits::symmetric(p.f64(MC_PITCHRATE_MAX), rp_acc, rp_jerk),
-                AxisLimits::symmetric(p.f64(MC_YAWRATE_MAX), p.f64(SHP_Y_ACC_MAX), p.f64(SHP_Y_JERK_MAX)),
+                AxisLimits::symmetric(
+                    p.f64(MC_YAWRATE_MAX),
+                    p.f64(SHP_Y_ACC_MAX),
+                    p.f64(SHP_Y_JERK_MAX),
+                ),
                 AxisLimits {
                     vel_pos_max: p.f64(MPC_Z_VEL_MAX_UP),
                     vel_neg_max: p.f64(MPC_Z_VEL_MAX_DN),
@@ -412,7 +455,9 @@ impl fmt::Display for SetpointError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             SetpointError::NonFinite(field) => write!(f, "setpoint refused: {field} not finite"),
-            SetpointError::DegenerateQuaternion => write!(f, "setpoint refused: quaternion norm ~0"),
+            SetpointError::DegenerateQuaternion => {
+                write!(f, "setpoint refused: quaternion norm ~0")
+            }
         }
     }
 }
@@ -439,7 +484,10 @@ impl Clamped {
 /// `tilt_max` (both scaled by one factor, found by bisection). Returns the limited pair and
 /// whether anything changed.
 pub fn limit_tilt(roll_rad: f64, pitch_rad: f64, tilt_max_rad: f64) -> (f64, f64, bool) {
-    let (r, p) = (roll_rad.clamp(-tilt_max_rad, tilt_max_rad), pitch_rad.clamp(-tilt_max_rad, tilt_max_rad));
+    let (r, p) = (
+        roll_rad.clamp(-tilt_max_rad, tilt_max_rad),
+        pitch_rad.clamp(-tilt_max_rad, tilt_max_rad),
+    );
     let mut changed = r != roll_rad || p != pitch_rad;
     let tilt = |s: f64| ((s * r).cos() * (s * p).cos()).clamp(-1.0, 1.0).acos();
     if tilt(1.0) <= tilt_max_rad {
@@ -449,13 +497,17 @@ pub fn limit_tilt(roll_rad: f64, pitch_rad: f64, tilt_max_rad: f64) -> (f64, f64
     let (mut lo, mut hi) = (0.0, 1.0);
     for _ in 0..50 {
         let m = 0.5 * (lo + hi);
-        if tilt(m) <= tilt_max_rad { lo = m } else { hi = m }
+        if tilt(m) <= tilt_max_rad {
+            lo = m
+        } else {
+            hi = m
+        }
     }
     (lo * r, lo * p, changed)
 }
 
 /// Roll, pitch, yaw (ZYX Euler angles, as [`dobc::kinematics`] uses) of a MAVLink attitude
-/// quaternion `[w, x, y, z]` (body FRD → NED), normalised first. Refuses non-finite or zero
+/// quaternion `\[w, x, y, z\]` (body FRD → NED), normalised first. Refuses non-finite or zero
 /// quaternions.
 pub fn euler_from_quaternion(q_wxyz: [f64; 4]) -> Result<(f64, f64, f64), SetpointError> {
     if !q_wxyz.iter().all(|v| v.is_finite()) {
@@ -481,9 +533,11 @@ pub struct Shaper {
 }
 
 impl Shaper {
-    /// At rest at `pos` = (φ, θ, ψ, h) [rad, rad, rad, m], yaw wrapped into (−π, π].
+    /// At rest at `pos` = (φ, θ, ψ, h) \[rad, rad, rad, m\], yaw wrapped into (−π, π].
     pub fn at_rest(pos: &Vec4) -> Self {
-        let mut s = Self { axes: [0, 1, 2, 3].map(|i| Axis::at_rest(pos[i])) };
+        let mut s = Self {
+            axes: [0, 1, 2, 3].map(|i| Axis::at_rest(pos[i])),
+        };
         s.axes[2] = Axis::at_rest(wrap_pi(pos[2]));
         s
     }
@@ -491,7 +545,9 @@ impl Shaper {
     /// Continuing from a (moving) reference, each axis targeting its own position: call a
     /// `set_*` or [`Shaper::hold`] next.
     pub fn from_reference(r: &Reference) -> Self {
-        let mut s = Self { axes: [0, 1, 2, 3].map(|i| Axis::moving(r.pos[i], r.vel[i], r.acc[i])) };
+        let mut s = Self {
+            axes: [0, 1, 2, 3].map(|i| Axis::moving(r.pos[i], r.vel[i], r.acc[i])),
+        };
         s.axes[2].x = wrap_pi(r.pos[2]);
         s.axes[2].target = s.axes[2].x;
         s
@@ -510,7 +566,12 @@ impl Shaper {
 
     /// The current targets (φ, θ, ψ, h).
     pub fn targets(&self) -> Vec4 {
-        Vec4::new(self.axes[0].target, self.axes[1].target, wrap_pi(self.axes[2].target), self.axes[3].target)
+        Vec4::new(
+            self.axes[0].target,
+            self.axes[1].target,
+            wrap_pi(self.axes[2].target),
+            self.axes[3].target,
+        )
     }
 
     /// One axis (0 φ, 1 θ, 2 ψ, 3 h).
@@ -518,7 +579,7 @@ impl Shaper {
         &self.axes[i]
     }
 
-    /// Roll and pitch targets [rad] (clamped into the tilt envelope), and a yaw target [rad]
+    /// Roll and pitch targets \[rad\] (clamped into the tilt envelope), and a yaw target \[rad\]
     /// if given (reached the short way round).
     pub fn set_attitude(
         &mut self,
@@ -542,10 +603,13 @@ impl Shaper {
         if let Some(y) = yaw_rad {
             self.set_yaw_unchecked(y);
         }
-        Ok(Clamped { tilt, altitude: false })
+        Ok(Clamped {
+            tilt,
+            altitude: false,
+        })
     }
 
-    /// A yaw target [rad], reached the short way round.
+    /// A yaw target \[rad\], reached the short way round.
     pub fn set_yaw(&mut self, yaw_rad: f64) -> Result<(), SetpointError> {
         if !yaw_rad.is_finite() {
             return Err(SetpointError::NonFinite("yaw"));
@@ -559,14 +623,17 @@ impl Shaper {
         ax.target = ax.x + wrap_pi(yaw_rad - ax.x);
     }
 
-    /// An altitude target h [m, up], clamped into [`ShaperLimits::alt_min_m`, `alt_max_m`].
+    /// An altitude target h \[m, up\], clamped into [`ShaperLimits::alt_min_m`, `alt_max_m`].
     pub fn set_altitude(&mut self, h_m: f64, lim: &ShaperLimits) -> Result<Clamped, SetpointError> {
         if !h_m.is_finite() {
             return Err(SetpointError::NonFinite("altitude"));
         }
         let c = h_m.clamp(lim.alt_min_m, lim.alt_max_m);
         self.axes[3].set_target(c);
-        Ok(Clamped { tilt: false, altitude: c != h_m })
+        Ok(Clamped {
+            tilt: false,
+            altitude: c != h_m,
+        })
     }
 
     /// Descend without a floor (AUTO.LAND): the altitude target is put far below, so the
@@ -593,7 +660,7 @@ impl Shaper {
         }
     }
 
-    /// Advances every axis by `dt_s` [s] and returns the new reference. Allocation-free.
+    /// Advances every axis by `dt_s` \[s\] and returns the new reference. Allocation-free.
     pub fn step(&mut self, dt_s: f64, lim: &ShaperLimits) -> Reference {
         for (ax, l) in self.axes.iter_mut().zip(lim.axes.iter()) {
             ax.step(dt_s, l);
@@ -628,15 +695,32 @@ mod tests {
 
     #[test]
     fn brake_displacement_matches_simulated_braking() {
-        let lim = AxisLimits { vel_pos_max: 2.0, vel_neg_max: 1.0, acc_pos_max: 1.5, acc_neg_max: 0.7, jerk_max: 3.0 };
-        for &(v, a) in &[(1.0, 0.0), (1.5, 1.0), (0.2, -0.5), (-0.8, 0.3), (-0.1, -1.2), (0.0, 0.6), (1.9, -0.69)] {
+        let lim = AxisLimits {
+            vel_pos_max: 2.0,
+            vel_neg_max: 1.0,
+            acc_pos_max: 1.5,
+            acc_neg_max: 0.7,
+            jerk_max: 3.0,
+        };
+        for &(v, a) in &[
+            (1.0, 0.0),
+            (1.5, 1.0),
+            (0.2, -0.5),
+            (-0.8, 0.3),
+            (-0.1, -1.2),
+            (0.0, 0.6),
+            (1.9, -0.69),
+        ] {
             // Brake by simulation with a tiny step: same profile, phases resolved by the dt.
             let predicted = brake_displacement(v, a, &lim);
             let mut ax = Axis::moving(0.0, v, a);
             ax.target = predicted;
             let traj = run(&mut ax, &lim, 1e-4, 200_000);
             let (x, vf, af, _) = *traj.last().unwrap();
-            assert!((x - predicted).abs() < 1e-6, "v={v} a={a}: ended at {x}, predicted {predicted}");
+            assert!(
+                (x - predicted).abs() < 1e-6,
+                "v={v} a={a}: ended at {x}, predicted {predicted}"
+            );
             assert!(vf.abs() < 1e-9 && af.abs() < 1e-9);
         }
     }
@@ -664,9 +748,16 @@ mod tests {
     fn quaternion_to_euler_matches_nalgebra() {
         let q = nalgebra::UnitQuaternion::from_euler_angles(0.1, -0.2, 2.9);
         let c = q.coords; // (i, j, k, w)
-        let (r, p, y) = euler_from_quaternion([c.w * 3.0, c.x * 3.0, c.y * 3.0, c.z * 3.0]).unwrap();
+        let (r, p, y) =
+            euler_from_quaternion([c.w * 3.0, c.x * 3.0, c.y * 3.0, c.z * 3.0]).unwrap();
         assert!((r - 0.1).abs() < 1e-12 && (p + 0.2).abs() < 1e-12 && (y - 2.9).abs() < 1e-12);
-        assert_eq!(euler_from_quaternion([0.0; 4]), Err(SetpointError::DegenerateQuaternion));
-        assert_eq!(euler_from_quaternion([f64::NAN, 0.0, 0.0, 1.0]), Err(SetpointError::NonFinite("attitude quaternion")));
+        assert_eq!(
+            euler_from_quaternion([0.0; 4]),
+            Err(SetpointError::DegenerateQuaternion)
+        );
+        assert_eq!(
+            euler_from_quaternion([f64::NAN, 0.0, 0.0, 1.0]),
+            Err(SetpointError::NonFinite("attitude quaternion"))
+        );
     }
 }

@@ -16,7 +16,10 @@ pub struct Text {
 impl Text {
     /// The empty text.
     pub const fn new() -> Self {
-        Self { buf: [0; TEXT_CAPACITY], len: 0 }
+        Self {
+            buf: [0; TEXT_CAPACITY],
+            len: 0,
+        }
     }
 
     /// A text from `s`, truncated to [`TEXT_CAPACITY`] bytes at a character boundary.
@@ -41,7 +44,7 @@ impl Text {
         std::str::from_utf8(&self.buf[..self.len as usize]).unwrap_or("")
     }
 
-    /// The bytes, for a MAVLink `char[50]` field (unused bytes are zero).
+    /// The bytes, for a MAVLink `char\[50\]` field (unused bytes are zero).
     pub fn as_bytes_padded(&self) -> &[u8; TEXT_CAPACITY] {
         &self.buf
     }
@@ -125,7 +128,7 @@ impl Severity {
 /// A status message to send as `STATUSTEXT` (and to log).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Notice {
-    /// Autopilot-clock time at which it was raised [s].
+    /// Autopilot-clock time at which it was raised \[s\].
     pub time_s: f64,
     /// Severity.
     pub severity: Severity,
@@ -148,7 +151,12 @@ pub struct NoticeQueue {
 impl NoticeQueue {
     /// An empty queue.
     pub const fn new() -> Self {
-        Self { items: [None; NOTICE_CAPACITY], head: 0, len: 0, dropped: 0 }
+        Self {
+            items: [None; NOTICE_CAPACITY],
+            head: 0,
+            len: 0,
+            dropped: 0,
+        }
     }
 
     /// Appends a notice; when full, the oldest one is dropped (and counted).

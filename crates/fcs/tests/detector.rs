@@ -18,10 +18,32 @@ fn trigger_n() -> f64 {
 /// The fault was felt (the true loss passed the trigger level), the right motor was flagged
 /// first and no other motor at all; returns the delay after onset [s].
 fn right_motor(d: &Detection) -> f64 {
-    assert!(d.true_crossing_s.is_some(), "motor {} {:.0} %: the fault never reached the trigger level", d.motor + 1, 100.0 * d.fraction);
-    let (who, t) = d.first.unwrap_or_else(|| panic!("motor {} {:.0} % ramp {} s: not detected", d.motor + 1, 100.0 * d.fraction, d.ramp_s));
-    assert_eq!(who, d.motor, "{:.0} % loss on motor {} flagged motor {}", 100.0 * d.fraction, d.motor + 1, who + 1);
-    assert!(!d.wrong_motor_flagged, "another motor was flagged too: {d:?}");
+    assert!(
+        d.true_crossing_s.is_some(),
+        "motor {} {:.0} %: the fault never reached the trigger level",
+        d.motor + 1,
+        100.0 * d.fraction
+    );
+    let (who, t) = d.first.unwrap_or_else(|| {
+        panic!(
+            "motor {} {:.0} % ramp {} s: not detected",
+            d.motor + 1,
+            100.0 * d.fraction,
+            d.ramp_s
+        )
+    });
+    assert_eq!(
+        who,
+        d.motor,
+        "{:.0} % loss on motor {} flagged motor {}",
+        100.0 * d.fraction,
+        d.motor + 1,
+        who + 1
+    );
+    assert!(
+        !d.wrong_motor_flagged,
+        "another motor was flagged too: {d:?}"
+    );
     t
 }
 
@@ -33,10 +55,18 @@ fn abrupt_losses_are_isolated_within_0_3_s_on_the_paper_plant() {
             let t = right_motor(&d);
             // Measured 205 / 158 / 136 ms for 15 / 30 / 60 %; the goal is 0.3 s.
             let bound = if frac < 0.2 { 0.25 } else { 0.2 };
-            assert!(t <= bound, "motor {} {:.0} %: detected after {t} s", m + 1, 100.0 * frac);
+            assert!(
+                t <= bound,
+                "motor {} {:.0} %: detected after {t} s",
+                m + 1,
+                100.0 * frac
+            );
             // The size reported once converged is the true loss within 10 % (measured ≤ 1.5 %).
             let (loss_n, _, true_n) = d.reported_last;
-            assert!((loss_n - true_n).abs() <= 0.1 * true_n, "reported {loss_n} N, true {true_n} N");
+            assert!(
+                (loss_n - true_n).abs() <= 0.1 * true_n,
+                "reported {loss_n} N, true {true_n} N"
+            );
         }
     }
 }
@@ -46,12 +76,27 @@ fn abrupt_and_ramped_losses_are_isolated_on_the_rigid_body_with_state_noise() {
     for (ramp, bound) in [(0.0, 0.3), (1.0, 0.35)] {
         for frac in [0.15, 0.30, 0.60] {
             for m in 0..4 {
-                let d = measure_detection(PlantKind::Rigid, m, frac, ramp, Some((moderate_noise(), 7 + m as u64)));
+                let d = measure_detection(
+                    PlantKind::Rigid,
+                    m,
+                    frac,
+                    ramp,
+                    Some((moderate_noise(), 7 + m as u64)),
+                );
                 let t = right_motor(&d);
                 // Abrupt: measured ≤ 224 ms from onset. Ramped over 1 s (quintic): the loss
                 // only reaches the trigger level 0.3–0.5 s in; measured ≤ 260 ms after that.
-                let delay = if ramp > 0.0 { t - d.true_crossing_s.unwrap() } else { t };
-                assert!(delay <= bound, "motor {} {:.0} % ramp {ramp}: delay {delay} s", m + 1, 100.0 * frac);
+                let delay = if ramp > 0.0 {
+                    t - d.true_crossing_s.unwrap()
+                } else {
+                    t
+                };
+                assert!(
+                    delay <= bound,
+                    "motor {} {:.0} % ramp {ramp}: delay {delay} s",
+                    m + 1,
+                    100.0 * frac
+                );
             }
         }
     }
@@ -69,13 +114,24 @@ fn motor_lag_adds_little_delay() {
 #[test]
 fn ten_minutes_of_healthy_flight_raise_no_false_alarm() {
     let trigger = trigger_n();
-    for (kind, noise) in [(PlantKind::Paper, None), (PlantKind::Rigid, Some((moderate_noise(), 42)))] {
+    for (kind, noise) in [
+        (PlantKind::Paper, None),
+        (PlantKind::Rigid, Some((moderate_noise(), 42))),
+    ] {
         let r = false_alarm_run(kind, 600.0, noise);
-        assert!(r.max_alt_err_m < 0.01, "{kind:?}: did not fly the references ({} m)", r.max_alt_err_m);
+        assert!(
+            r.max_alt_err_m < 0.01,
+            "{kind:?}: did not fly the references ({} m)",
+            r.max_alt_err_m
+        );
         assert_eq!(r.detections, 0, "{kind:?}: false alarm");
         // Measured largest filtered estimate 0.000 N (paper, exact state) and 0.164 N (rigid
         // body, moderate noise) against a trigger of 0.392 N.
-        assert!(r.max_loss_n < 0.6 * trigger, "{kind:?}: estimate reached {} N of {trigger} N", r.max_loss_n);
+        assert!(
+            r.max_loss_n < 0.6 * trigger,
+            "{kind:?}: estimate reached {} N of {trigger} N",
+            r.max_loss_n
+        );
     }
 }
 
@@ -96,7 +152,11 @@ fn a_fault_that_ends_is_cleared_and_health_restored() {
     assert!(!sim.det.healthy(), "cleared before FD_CLEAR_S");
     sim.run_for(2.0);
     assert!(sim.det.healthy());
-    assert!(sim.events.iter().all(|e| e.motor_index() == 2), "{:?}", sim.events);
+    assert!(
+        sim.events.iter().all(|e| e.motor_index() == 2),
+        "{:?}",
+        sim.events
+    );
     let cleared = sim.events.iter().find_map(|e| match e {
         DetectorEvent::Cleared { time_s, .. } => Some(*time_s),
         _ => None,
@@ -106,5 +166,9 @@ fn a_fault_that_ends_is_cleared_and_health_restored() {
     let t = cleared.expect("not cleared");
     assert!(t > 4.0 && t < 4.6, "cleared at {t}");
     let detected = sim.events[0].notice();
-    assert!(detected.text.as_str().starts_with("motor 3: thrust loss "), "{}", detected.text);
+    assert!(
+        detected.text.as_str().starts_with("motor 3: thrust loss "),
+        "{}",
+        detected.text
+    );
 }

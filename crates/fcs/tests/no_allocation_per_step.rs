@@ -61,7 +61,16 @@ fn mode_machine_shaper_and_detector_steps_do_not_allocate() {
     let s0 = State::default();
     let mut fc = FlightControl::new(&v, &s0);
     fc.command(Command::Arm, 0.0, &s0, true, &p).unwrap();
-    fc.command(Command::Takeoff { alt_above_home_m: Some(2.0) }, 0.0, &s0, true, &p).unwrap();
+    fc.command(
+        Command::Takeoff {
+            alt_above_home_m: Some(2.0),
+        },
+        0.0,
+        &s0,
+        true,
+        &p,
+    )
+    .unwrap();
     let mut det = FaultDetector::new();
     let dp = DetectorParams::from_params(&p, v.hover_force_n());
     let lim = ShaperLimits::from_params(&p, 0.0);
@@ -71,11 +80,27 @@ fn mode_machine_shaper_and_detector_steps_do_not_allocate() {
         for k in 1..20_000u32 {
             let t = f64::from(k) * 1e-3;
             if k == 8000 {
-                fc.setpoint(&Setpoint::Altitude { alt_m: Some(3.0), yaw_rad: Some(1.0) }, t, &p).unwrap();
+                fc.setpoint(
+                    &Setpoint::Altitude {
+                        alt_m: Some(3.0),
+                        yaw_rad: Some(1.0),
+                    },
+                    t,
+                    &p,
+                )
+                .unwrap();
                 let _ = fc.command(Command::SetMode(FlightMode::Offboard), t, &state, true, &p);
             }
             if k < 9000 && k % 20 == 0 {
-                let _ = fc.setpoint(&Setpoint::Attitude { roll_rad: 2.0, pitch_rad: 0.0, yaw_rad: None }, t, &p);
+                let _ = fc.setpoint(
+                    &Setpoint::Attitude {
+                        roll_rad: 2.0,
+                        pitch_rad: 0.0,
+                        yaw_rad: None,
+                    },
+                    t,
+                    &p,
+                );
             }
             let out = fc.step(
                 &Inputs {

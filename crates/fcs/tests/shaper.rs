@@ -19,7 +19,12 @@ struct Trace {
 }
 
 fn trace(ax: &mut Axis, lim: &AxisLimits, steps: usize) -> Trace {
-    let mut t = Trace { x: vec![ax.x], v: vec![ax.v], a: vec![ax.a], j: vec![] };
+    let mut t = Trace {
+        x: vec![ax.x],
+        v: vec![ax.v],
+        a: vec![ax.a],
+        j: vec![],
+    };
     for _ in 0..steps {
         t.j.push(ax.step(DT, lim));
         t.x.push(ax.x);
@@ -31,8 +36,16 @@ fn trace(ax: &mut Axis, lim: &AxisLimits, steps: usize) -> Trace {
 
 fn assert_within_limits(t: &Trace, lim: &AxisLimits) {
     for k in 0..t.x.len() {
-        assert!(t.v[k] <= lim.vel_pos_max * (1.0 + ROUND) && t.v[k] >= -lim.vel_neg_max * (1.0 + ROUND), "v[{k}] = {}", t.v[k]);
-        assert!(t.a[k] <= lim.acc_pos_max * (1.0 + ROUND) && t.a[k] >= -lim.acc_neg_max * (1.0 + ROUND), "a[{k}] = {}", t.a[k]);
+        assert!(
+            t.v[k] <= lim.vel_pos_max * (1.0 + ROUND) && t.v[k] >= -lim.vel_neg_max * (1.0 + ROUND),
+            "v[{k}] = {}",
+            t.v[k]
+        );
+        assert!(
+            t.a[k] <= lim.acc_pos_max * (1.0 + ROUND) && t.a[k] >= -lim.acc_neg_max * (1.0 + ROUND),
+            "a[{k}] = {}",
+            t.a[k]
+        );
     }
     for (k, j) in t.j.iter().enumerate() {
         assert!(j.abs() <= lim.jerk_max * (1.0 + ROUND), "jerk[{k}] = {j}");
@@ -61,14 +74,31 @@ fn step_from_rest_is_time_optimal_without_overshoot_and_settles_exactly() {
         // No overshoot: never beyond the target by more than J dt³ (the dead-beat finish's
         // allowance, 2e-9 here), and no reversal beyond J dt² (rounding of the last steps).
         for k in 0..t.x.len() {
-            assert!((t.x[k] - target) * d.signum() <= 2.0 * DT * DT * DT, "overshoot at {k}: {}", t.x[k]);
-            assert!(t.v[k] * d.signum() >= -2.0 * DT * DT, "reversal at {k}: {}", t.v[k]);
+            assert!(
+                (t.x[k] - target) * d.signum() <= 2.0 * DT * DT * DT,
+                "overshoot at {k}: {}",
+                t.x[k]
+            );
+            assert!(
+                t.v[k] * d.signum() >= -2.0 * DT * DT,
+                "reversal at {k}: {}",
+                t.v[k]
+            );
         }
-        let settle = t.x.iter().zip(&t.v).zip(&t.a).position(|((x, v), a)| *x == target && *v == 0.0 && *a == 0.0).expect("settles exactly");
+        let settle =
+            t.x.iter()
+                .zip(&t.v)
+                .zip(&t.a)
+                .position(|((x, v), a)| *x == target && *v == 0.0 && *a == 0.0)
+                .expect("settles exactly");
         let optimal = s_curve_time(d.abs(), 0.5, 0.5, 2.0);
         // Measured: within 2 samples of the continuous-time optimum (the S-curve's switching
         // instants fall between samples).
-        assert!((settle as f64 * DT - optimal).abs() <= 3.0 * DT, "settled at {} s, optimum {optimal} s", settle as f64 * DT);
+        assert!(
+            (settle as f64 * DT - optimal).abs() <= 3.0 * DT,
+            "settled at {} s, optimum {optimal} s",
+            settle as f64 * DT
+        );
         // Then it holds with zero jerk.
         assert!(t.j[settle..].iter().all(|j| *j == 0.0));
     }
@@ -76,7 +106,13 @@ fn step_from_rest_is_time_optimal_without_overshoot_and_settles_exactly() {
 
 #[test]
 fn derivatives_are_consistent_with_finite_differences() {
-    let lim = AxisLimits { vel_pos_max: 1.0, vel_neg_max: 0.7, acc_pos_max: 2.0, acc_neg_max: 1.5, jerk_max: 4.0 };
+    let lim = AxisLimits {
+        vel_pos_max: 1.0,
+        vel_neg_max: 0.7,
+        acc_pos_max: 2.0,
+        acc_neg_max: 1.5,
+        jerk_max: 4.0,
+    };
     let mut ax = Axis::at_rest(0.0);
     ax.set_target(3.0);
     let mut t = trace(&mut ax, &lim, 1500);
@@ -92,8 +128,16 @@ fn derivatives_are_consistent_with_finite_differences() {
         let da = (t.v[k + 1] - t.v[k - 1]) / (2.0 * DT);
         // Central differences of a piecewise cubic with |jerk| ≤ J are exact up to J dt²/6
         // (plus rounding).
-        assert!((dv - t.v[k]).abs() <= lim.jerk_max * DT * DT / 6.0 + 1e-9, "vel at {k}: {dv} vs {}", t.v[k]);
-        assert!((da - t.a[k]).abs() <= lim.jerk_max * DT / 2.0 + 1e-9, "acc at {k}: {da} vs {}", t.a[k]);
+        assert!(
+            (dv - t.v[k]).abs() <= lim.jerk_max * DT * DT / 6.0 + 1e-9,
+            "vel at {k}: {dv} vs {}",
+            t.v[k]
+        );
+        assert!(
+            (da - t.a[k]).abs() <= lim.jerk_max * DT / 2.0 + 1e-9,
+            "acc at {k}: {da} vs {}",
+            t.a[k]
+        );
         // Exact one-step integration: x_{k+1} from (x, v, a, j) of step k.
         let j = t.j[k];
         let x_next = t.x[k] + t.v[k] * DT + t.a[k] * DT * DT / 2.0 + j * DT * DT * DT / 6.0;
@@ -112,11 +156,17 @@ fn asymmetric_climb_and_descent_limits_hold() {
     ax.set_target(10.0);
     let up = trace(&mut ax, &h, 15_000);
     assert_within_limits(&up, &h);
-    assert!(up.v.iter().cloned().fold(0.0, f64::max) > 0.999 * h.vel_pos_max, "climb limit not reached");
+    assert!(
+        up.v.iter().cloned().fold(0.0, f64::max) > 0.999 * h.vel_pos_max,
+        "climb limit not reached"
+    );
     ax.set_target(0.0);
     let down = trace(&mut ax, &h, 20_000);
     assert_within_limits(&down, &h);
-    assert!(down.v.iter().cloned().fold(0.0, f64::min) < -0.999 * h.vel_neg_max, "descent limit not reached");
+    assert!(
+        down.v.iter().cloned().fold(0.0, f64::min) < -0.999 * h.vel_neg_max,
+        "descent limit not reached"
+    );
     assert_eq!(ax.x, 0.0);
 }
 
@@ -137,7 +187,11 @@ fn lowered_limits_are_rejoined_with_bounded_jerk() {
     }
     // Braking at A between two jerk ramps: from 2.0 to 0.5 m/s takes 1/3 + 7/6 + 1/3 s.
     let k_in = t.v.iter().position(|v| *v <= 0.5 * (1.0 + ROUND)).unwrap();
-    assert!((k_in as f64 * DT - (1.5 + 1.0 / 3.0)).abs() < 0.01, "rejoined after {} s", k_in as f64 * DT);
+    assert!(
+        (k_in as f64 * DT - (1.5 + 1.0 / 3.0)).abs() < 0.01,
+        "rejoined after {} s",
+        k_in as f64 * DT
+    );
     assert!(t.v[k_in..].iter().all(|v| *v <= 0.5 * (1.0 + ROUND)));
 }
 
@@ -152,11 +206,18 @@ fn yaw_goes_the_short_way_round_and_stays_wrapped() {
     for _ in 0..20_000 {
         let r = s.step(DT, &lim);
         assert!(r.pos[2] > -std::f64::consts::PI && r.pos[2] <= std::f64::consts::PI);
-        assert!(r.vel[2] >= -lim.axes[2].jerk_max * DT * DT, "turned the long way: {}", r.vel[2]);
+        assert!(
+            r.vel[2] >= -lim.axes[2].jerk_max * DT * DT,
+            "turned the long way: {}",
+            r.vel[2]
+        );
         unwrapped += wrap_pi(r.pos[2] - prev.pos[2]);
         prev = r;
     }
-    assert!((unwrapped - (3.0 + (std::f64::consts::TAU - 6.0))).abs() < 1e-9, "unwrapped yaw {unwrapped}");
+    assert!(
+        (unwrapped - (3.0 + (std::f64::consts::TAU - 6.0))).abs() < 1e-9,
+        "unwrapped yaw {unwrapped}"
+    );
     assert!((prev.pos[2] + 3.0).abs() < 1e-12 && prev.vel[2] == 0.0);
 }
 
@@ -174,9 +235,18 @@ fn setpoints_outside_the_envelope_are_clamped_and_non_finite_ones_refused() {
     assert!(c.altitude && s.targets()[3] == lim.alt_max_m && lim.alt_max_m == 51.0);
     assert!(s.set_altitude(-5.0, &lim).unwrap().altitude && s.targets()[3] == 1.0);
     let before = s.targets();
-    assert_eq!(s.set_attitude(f64::NAN, 0.0, None, &lim), Err(SetpointError::NonFinite("roll")));
-    assert_eq!(s.set_attitude(0.0, 0.0, Some(f64::INFINITY), &lim), Err(SetpointError::NonFinite("yaw")));
-    assert_eq!(s.set_altitude(f64::NEG_INFINITY, &lim), Err(SetpointError::NonFinite("altitude")));
+    assert_eq!(
+        s.set_attitude(f64::NAN, 0.0, None, &lim),
+        Err(SetpointError::NonFinite("roll"))
+    );
+    assert_eq!(
+        s.set_attitude(0.0, 0.0, Some(f64::INFINITY), &lim),
+        Err(SetpointError::NonFinite("yaw"))
+    );
+    assert_eq!(
+        s.set_altitude(f64::NEG_INFINITY, &lim),
+        Err(SetpointError::NonFinite("altitude"))
+    );
     assert_eq!(s.targets(), before, "a refused setpoint changed a target");
 }
 
@@ -191,7 +261,10 @@ fn combined_tilt_of_a_diagonal_setpoint_stays_in_the_envelope() {
         let tilt = (r.pos[0].cos() * r.pos[1].cos()).acos();
         // Both axes move alike, so the combined tilt never exceeds the clamped target's, up to
         // the dead-beat allowance J dt³ on each of the two axes.
-        assert!(tilt <= lim.tilt_max_rad + 2.0 * lim.axes[0].jerk_max * DT * DT * DT, "tilt {tilt}");
+        assert!(
+            tilt <= lim.tilt_max_rad + 2.0 * lim.axes[0].jerk_max * DT * DT * DT,
+            "tilt {tilt}"
+        );
     }
 }
 
@@ -212,7 +285,11 @@ fn hold_stops_a_moving_reference_without_reversing() {
     for _ in 0..30_000 {
         let r = s.step(DT, &lim);
         let tol = |i: usize| lim.axes[i].jerk_max * DT * DT;
-        assert!(r.vel[3] >= -tol(3) && r.vel[2] >= -tol(2), "altitude or yaw reversed: {:?}", r.vel);
+        assert!(
+            r.vel[3] >= -tol(3) && r.vel[2] >= -tol(2),
+            "altitude or yaw reversed: {:?}",
+            r.vel
+        );
         last = r;
     }
     assert!(s.is_settled(0.0));

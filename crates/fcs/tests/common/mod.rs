@@ -36,7 +36,12 @@ impl Sim {
     /// The rigid body with ground contact, resting on the ground, disarmed.
     pub fn rigid_on_ground(faults: FaultSchedule) -> Self {
         let vehicle = Vehicle::paper();
-        let plant = RigidBody::new(vehicle, RigidState::default(), faults, RigidBodyOptions::default());
+        let plant = RigidBody::new(
+            vehicle,
+            RigidState::default(),
+            faults,
+            RigidBodyOptions::default(),
+        );
         Self::with(Box::new(plant), vehicle, false)
     }
 
@@ -46,7 +51,9 @@ impl Sim {
         let s = State::new(Vec4::new(0.0, 0.0, 0.0, h_m), Vec4::zeros());
         let plant = PaperPlant::new(Model::new(vehicle).unwrap(), s, faults);
         let mut sim = Self::with(Box::new(plant), vehicle, false);
-        sim.fc.command(fcs::modes::Command::Arm, 0.0, &s, true, &sim.params).unwrap();
+        sim.fc
+            .command(fcs::modes::Command::Arm, 0.0, &s, true, &sim.params)
+            .unwrap();
         sim
     }
 
@@ -54,17 +61,33 @@ impl Sim {
     pub fn rigid_hover(h_m: f64, faults: FaultSchedule) -> Self {
         let vehicle = Vehicle::paper();
         let s = State::new(Vec4::new(0.0, 0.0, 0.0, h_m), Vec4::zeros());
-        let options = RigidBodyOptions { ground_contact: false, ..RigidBodyOptions::default() };
-        let plant = RigidBody::new(vehicle, rigid_state(&s, [0.0, 0.0], [0.0, 0.0]), faults, options);
+        let options = RigidBodyOptions {
+            ground_contact: false,
+            ..RigidBodyOptions::default()
+        };
+        let plant = RigidBody::new(
+            vehicle,
+            rigid_state(&s, [0.0, 0.0], [0.0, 0.0]),
+            faults,
+            options,
+        );
         let mut sim = Self::with(Box::new(plant), vehicle, false);
-        sim.fc.command(fcs::modes::Command::Arm, 0.0, &s, true, &sim.params).unwrap();
+        sim.fc
+            .command(fcs::modes::Command::Arm, 0.0, &s, true, &sim.params)
+            .unwrap();
         sim
     }
 
     pub fn with(plant: Box<dyn Plant>, vehicle: Vehicle, _armed: bool) -> Self {
         let params = ParamStore::new();
         let state = paper_state(&plant.truth().state);
-        let dobc = Dobc::new(Model::new(vehicle).unwrap(), params.gains(), params.law(), DT, &state);
+        let dobc = Dobc::new(
+            Model::new(vehicle).unwrap(),
+            params.gains(),
+            params.law(),
+            DT,
+            &state,
+        );
         Self {
             fc: FlightControl::new(&vehicle, &state),
             plant,
@@ -103,7 +126,11 @@ impl Sim {
     }
 
     /// One control step then one plant step; `mission` is evaluated at the mission time.
-    pub fn step_with(&mut self, state: State, mission: Option<&dyn Fn(f64) -> Reference>) -> Outputs {
+    pub fn step_with(
+        &mut self,
+        state: State,
+        mission: Option<&dyn Fn(f64) -> Reference>,
+    ) -> Outputs {
         let t = self.time_s();
         let mission_reference = match (self.fc.mission_time_s(t), mission) {
             (Some(tm), Some(f)) => Some(f(tm)),
@@ -132,7 +159,11 @@ impl Sim {
             self.status = self.dobc.step(&out.control_state, &out.reference);
             self.force_n = self.status.force_n;
             let dp = DetectorParams::from_params(&self.params, self.vehicle.hover_force_n());
-            for e in self.det.update(t, &self.status.df_hat, &self.status.force_n, &dp).iter() {
+            for e in self
+                .det
+                .update(t, &self.status.df_hat, &self.status.force_n, &dp)
+                .iter()
+            {
                 self.events.push(*e);
             }
         } else {
@@ -173,9 +204,24 @@ pub fn paper_reference(t: f64) -> Reference {
     let dh = ds + 0.25 * cs * w + 0.25 * sn * dw;
     let ddh = dds / 5.0 - 0.125 * sn * w + 0.25 * cs * dw + 0.125 * sn * ddw;
     Reference {
-        pos: Vec4::new(0.1 * (0.5 * t).sin(), 0.05 * (1.0 - (0.5 * t).cos()), 0.05 * (1.0 - (0.25 * t).cos()), h),
-        vel: Vec4::new(0.05 * (0.5 * t).cos(), 0.025 * (0.5 * t).sin(), 0.0125 * (0.25 * t).sin(), dh),
-        acc: Vec4::new(-0.025 * (0.5 * t).sin(), 0.0125 * (0.5 * t).cos(), 0.003125 * (0.25 * t).cos(), ddh),
+        pos: Vec4::new(
+            0.1 * (0.5 * t).sin(),
+            0.05 * (1.0 - (0.5 * t).cos()),
+            0.05 * (1.0 - (0.25 * t).cos()),
+            h,
+        ),
+        vel: Vec4::new(
+            0.05 * (0.5 * t).cos(),
+            0.025 * (0.5 * t).sin(),
+            0.0125 * (0.25 * t).sin(),
+            dh,
+        ),
+        acc: Vec4::new(
+            -0.025 * (0.5 * t).sin(),
+            0.0125 * (0.5 * t).cos(),
+            0.003125 * (0.25 * t).cos(),
+            ddh,
+        ),
     }
 }
 
@@ -216,7 +262,8 @@ pub fn overrides(p: &mut ParamStore) {
     if let Ok(spec) = std::env::var("FTQUAD_FD") {
         for kv in spec.split(',').filter(|s| !s.is_empty()) {
             let (k, v) = kv.split_once('=').expect("NAME=value");
-            p.set(k, v.parse().expect("number")).expect("valid parameter");
+            p.set(k, v.parse().expect("number"))
+                .expect("valid parameter");
         }
     }
 }
@@ -224,14 +271,27 @@ pub fn overrides(p: &mut ParamStore) {
 fn sim_for(kind: PlantKind, initial: &State, faults: FaultSchedule) -> Sim {
     let vehicle = Vehicle::paper();
     let plant: Box<dyn Plant> = match kind {
-        PlantKind::Paper => Box::new(PaperPlant::new(Model::new(vehicle).unwrap(), *initial, faults)),
+        PlantKind::Paper => Box::new(PaperPlant::new(
+            Model::new(vehicle).unwrap(),
+            *initial,
+            faults,
+        )),
         PlantKind::Rigid | PlantKind::RigidLag => {
             let options = RigidBodyOptions {
                 ground_contact: false,
-                motor_time_constant_s: if kind == PlantKind::RigidLag { 0.02 } else { 0.0 },
+                motor_time_constant_s: if kind == PlantKind::RigidLag {
+                    0.02
+                } else {
+                    0.0
+                },
                 ..RigidBodyOptions::default()
             };
-            Box::new(RigidBody::new(vehicle, rigid_state(initial, [0.0, 0.0], [0.0, 0.0]), faults, options))
+            Box::new(RigidBody::new(
+                vehicle,
+                rigid_state(initial, [0.0, 0.0], [0.0, 0.0]),
+                faults,
+                options,
+            ))
         }
     };
     let mut sim = Sim::with(plant, vehicle, false);
@@ -265,12 +325,26 @@ pub const ONSET_S: f64 = 2.0;
 
 /// Hover at 5 m in hold; at ONSET_S, `motor` loses `fraction` of its commanded force, ramped
 /// over `ramp_s`; run until ONSET_S + ramp_s + 3 s.
-pub fn measure_detection(kind: PlantKind, motor: usize, fraction: f64, ramp_s: f64, noise: Option<(SensorNoise, u64)>) -> Detection {
+pub fn measure_detection(
+    kind: PlantKind,
+    motor: usize,
+    fraction: f64,
+    ramp_s: f64,
+    noise: Option<(SensorNoise, u64)>,
+) -> Detection {
     let s0 = State::new(Vec4::new(0.0, 0.0, 0.0, 5.0), Vec4::zeros());
-    let faults = FaultSchedule::new(vec![FaultEvent { motor, start_s: ONSET_S, ramp_s, end_s: None, kind: FaultKind::Partial { fraction } }]);
+    let faults = FaultSchedule::new(vec![FaultEvent {
+        motor,
+        start_s: ONSET_S,
+        ramp_s,
+        end_s: None,
+        kind: FaultKind::Partial { fraction },
+    }]);
     let mut sim = sim_for(kind, &s0, faults);
     sim.sensors = noise.map(|(n, seed)| Sensors::new(n, seed));
-    sim.fc.command(fcs::modes::Command::Arm, 0.0, &s0, true, &sim.params).unwrap();
+    sim.fc
+        .command(fcs::modes::Command::Arm, 0.0, &s0, true, &sim.params)
+        .unwrap();
     let trigger = DetectorParams::from_params(&sim.params, vehicle_hover()).trigger_n;
     let mut d = Detection {
         motor,
@@ -293,7 +367,12 @@ pub fn measure_detection(kind: PlantKind, motor: usize, fraction: f64, ramp_s: f
         }
         for e in &sim.events[seen..] {
             match *e {
-                DetectorEvent::Detected { motor_index, time_s, loss_n, loss_frac } => {
+                DetectorEvent::Detected {
+                    motor_index,
+                    time_s,
+                    loss_n,
+                    loss_frac,
+                } => {
                     if d.first.is_none() {
                         d.first = Some((motor_index, time_s - ONSET_S));
                         d.reported_at_detection = (loss_n, loss_frac);
@@ -304,7 +383,12 @@ pub fn measure_detection(kind: PlantKind, motor: usize, fraction: f64, ramp_s: f
                         d.reported_last = (loss_n, loss_frac, true_loss);
                     }
                 }
-                DetectorEvent::Changed { motor_index, loss_n, loss_frac, .. } if motor_index == motor => {
+                DetectorEvent::Changed {
+                    motor_index,
+                    loss_n,
+                    loss_frac,
+                    ..
+                } if motor_index == motor => {
                     d.reported_last = (loss_n, loss_frac, true_loss);
                 }
                 DetectorEvent::Changed { .. } => {}
@@ -333,14 +417,23 @@ pub struct FalseAlarms {
     pub rms_loss_n: f64,
 }
 
-pub fn false_alarm_run(kind: PlantKind, seconds: f64, noise: Option<(SensorNoise, u64)>) -> FalseAlarms {
+pub fn false_alarm_run(
+    kind: PlantKind,
+    seconds: f64,
+    noise: Option<(SensorNoise, u64)>,
+) -> FalseAlarms {
     let s0 = State::default();
     let mut sim = sim_for(kind, &s0, FaultSchedule::default());
     sim.sensors = noise.map(|(n, seed)| Sensors::new(n, seed));
     sim.fc = FlightControl::new_mission_armed(&sim.vehicle, &s0, 0.0);
     let traj: &dyn Fn(f64) -> Reference = &paper_reference;
     let n = (seconds / DT).round() as u64;
-    let mut r = FalseAlarms { detections: 0, max_loss_n: 0.0, max_alt_err_m: 0.0, rms_loss_n: 0.0 };
+    let mut r = FalseAlarms {
+        detections: 0,
+        max_loss_n: 0.0,
+        max_alt_err_m: 0.0,
+        rms_loss_n: 0.0,
+    };
     let (mut sum2, mut count) = (0.0, 0.0);
     for _ in 0..n {
         let s = sim.measured_state();
@@ -350,9 +443,15 @@ pub fn false_alarm_run(kind: PlantKind, seconds: f64, noise: Option<(SensorNoise
             sum2 += sim.det.loss_n().norm_squared() / 4.0;
             count += 1.0;
         }
-        r.max_alt_err_m = r.max_alt_err_m.max((sim.state().xi1[3] - out.reference.pos[3]).abs());
+        r.max_alt_err_m = r
+            .max_alt_err_m
+            .max((sim.state().xi1[3] - out.reference.pos[3]).abs());
     }
     r.rms_loss_n = (sum2 / count).sqrt();
-    r.detections = sim.events.iter().filter(|e| matches!(e, DetectorEvent::Detected { .. })).count();
+    r.detections = sim
+        .events
+        .iter()
+        .filter(|e| matches!(e, DetectorEvent::Detected { .. }))
+        .count();
     r
 }
