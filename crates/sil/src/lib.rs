@@ -10,6 +10,7 @@
 //! - [`report`]: [`write_report`], [`print_table`].
 //! - [`batch`]: the `sil batch` subcommand.
 //! - [`run`]: the `sil run` subcommand (plant-sim + autopilot as two processes).
+//! - [`up`]: the `sil up` subcommand (the vehicle for ground stations, until Ctrl-C).
 
 pub mod batch;
 pub mod closed_loop;
@@ -19,6 +20,7 @@ pub mod record;
 pub mod report;
 pub mod run;
 pub mod steps_csv;
+pub mod up;
 
 pub use closed_loop::{ClosedLoop, run_in_process, simulate};
 pub use record::{RunRecord, Sample};

@@ -37,12 +37,17 @@ enum Command {
     /// lockstep (or --realtime), once per controller, and write the same report as `batch`
     /// plus each run's flight.csv and truth.csv into --out.
     Run(sil::run::RunArgs),
+    /// Start plant-sim and autopilot for ground stations: the vehicle disarmed on the ground,
+    /// lockstep paced at real time (--speed X), GCS links to udp 14550 and 14540 (--gcs URL),
+    /// until Ctrl-C. See docs/ground-station.md.
+    Up(sil::up::UpArgs),
 }
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Some(Command::Batch(args)) => sil::batch::main(&args),
         Some(Command::Run(args)) => sil::run::main(&args),
+        Some(Command::Up(args)) => sil::up::main(&args),
         None => {
             let scenario = Scenario::paper();
             tracing::info!(
