@@ -355,6 +355,11 @@ pub fn fly(
         if autopilot_status.is_none() {
             autopilot_status = autopilot.try_wait()?;
         }
+        if plant_status.is_some_and(|s: std::process::ExitStatus| !s.success())
+            || autopilot_status.is_some_and(|s: std::process::ExitStatus| !s.success())
+        {
+            break; // the other one is stopped by its guard
+        }
         if started.elapsed() > options.timeout {
             bail!(
                 "{} flight did not finish within {:?} (plant-sim {}, autopilot {}); logs:\n--- plant-sim\n{}\n--- autopilot\n{}",
@@ -368,11 +373,14 @@ pub fn fly(
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    let (plant_status, autopilot_status) = (
-        plant_status.unwrap_or_default(),
-        autopilot_status.unwrap_or_default(),
-    );
-    if !plant_status.success() || !autopilot_status.success() {
+    let ok = |s: Option<std::process::ExitStatus>| s.is_some_and(|s| s.success());
+    if !ok(plant_status) || !ok(autopilot_status) {
+        let show = |s: Option<std::process::ExitStatus>| {
+            s.map_or("still running (stopped)".to_string(), |s| s.to_string())
+        };
+        let (plant_status, autopilot_status) = (show(plant_status), show(autopilot_status));
+        drop(autopilot);
+        drop(plant);
         bail!(
             "{} flight failed: plant-sim {plant_status}, autopilot {autopilot_status}; logs:\n--- plant-sim\n{}\n--- autopilot\n{}",
             law.name(),
