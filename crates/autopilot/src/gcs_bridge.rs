@@ -451,7 +451,9 @@ impl FlightComputer {
             Start::Mission => FlightControl::new_mission_armed(&vehicle, &xi, t_s),
             Start::Ground => FlightControl::new(&vehicle, &xi),
         });
-        let mission_reference = fc.mission_time_s(t_s).map(|tau| self.trajectory.eval(tau));
+        // Outside AUTO.MISSION the trajectory's start is passed too: it tells `fcs` a
+        // mission is available (AUTO.MISSION can be selected and is blended in from there).
+        let mission_reference = Some(self.trajectory.eval(fc.mission_time_s(t_s).unwrap_or(0.0)));
         let gcs_silence_s = self
             .port
             .as_ref()

@@ -1,0 +1,123 @@
+"""MAVSDK 4 (the native binding on PyPI, package `mavsdk`) against real processes: connect,
+telemetry, arm, take off, offboard position and attitude setpoints, parameters, the failure
+plugin, land. What works and what does not is summarised in docs/ground-station.md."""
+
+import math
+import time
+
+import pytest
+
+from conftest import free_udp_port
+
+mavsdk = pytest.importorskip("mavsdk")
+from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
+from mavsdk.plugins.action import Action, ActionError  # noqa: E402
+from mavsdk.plugins.failure import Failure, FailureError, FailureType, FailureUnit  # noqa: E402
+from mavsdk.plugins.offboard import Attitude, Offboard, PositionNedYaw  # noqa: E402
+from mavsdk.plugins.param import Param, ParamError  # noqa: E402
+from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry  # noqa: E402
+
+HOME = (47.397742, 8.545594, 488.0)
+
+
+def until(pred, timeout: float, what: str, period: float = 0.05):
+    """Polls ``pred`` (MAVSDK's getters return the latest value) until true."""
+    end = time.monotonic() + timeout
+    last = None
+    while time.monotonic() < end:
+        last = pred()
+        if last:
+            return last
+        time.sleep(period)
+    raise AssertionError(f"timed out waiting for {what() if callable(what) else what} (last: {last})")
+
+
+@pytest.fixture
+def system(start_sim):
+    port = free_udp_port()
+    start_sim([f"udpout:127.0.0.1:{port}"])
+    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    m.add_any_connection(f"udpin://127.0.0.1:{port}")
+    s = m.first_autopilot(20.0)
+    assert s is not None, "MAVSDK found no autopilot"
+    yield s
+    m.destroy()
+
+
+def test_connect_and_telemetry_on_the_ground(system):
+    tel = Telemetry(system)
+    pos = until(lambda: (p := tel.position()) and abs(p.latitude_deg) > 1 and p, 10, "a position")
+    assert abs(pos.latitude_deg - HOME[0]) < 1e-5 and abs(pos.longitude_deg - HOME[1]) < 1e-5
+    assert abs(pos.absolute_altitude_m - HOME[2]) < 0.05 and abs(pos.relative_altitude_m) < 0.05
+    until(lambda: tel.landed_state() == LandedState.ON_GROUND, 10, "landed state")
+    assert tel.armed() is False
+    until(lambda: tel.flight_mode() == FlightMode.ALTCTL, 10, "ALTCTL decoded from custom_mode")
+    e = tel.attitude_euler()
+    assert abs(e.roll_deg) < 0.5 and abs(e.pitch_deg) < 0.5
+    assert tel.in_air() is False
+    home = until(lambda: (h := tel.home()) and abs(h.latitude_deg) > 1 and h, 10, "home")
+    assert abs(home.latitude_deg - HOME[0]) < 1e-6
+    health = until(lambda: (h := tel.health()) and h.is_armable and h, 10, "armable (SYS_STATUS prearm bit)")
+    assert health.is_gyrometer_calibration_ok and health.is_home_position_ok
+
+
+def test_fly_arm_takeoff_offboard_params_failure_land(system):
+    tel, action, param, offboard, failure = (Telemetry(system), Action(system), Param(system),
+                                             Offboard(system), Failure(system))
+    until(lambda: tel.health().is_armable, 10, "armable")
+
+    # Parameters.
+    assert param.get_param_float("DOBC_EN") == 1.0
+    param.set_param_float("DOBC_A1", 12.0)
+    assert param.get_param_float("DOBC_A1") == 12.0
+    with pytest.raises(ParamError):
+        param.set_param_float("DOBC_A1", 1e6)  # refused: the old value comes back
+    assert param.get_param_float("DOBC_A1") == 12.0
+    # MAVSDK's takeoff altitude is PX4's MIS_TAKEOFF_ALT, which we have.
+    action.set_takeoff_altitude(3.0)
+    assert abs(action.get_takeoff_altitude() - 3.0) < 1e-6
+
+    action.arm()
+    until(tel.armed, 5, "armed")
+    action.takeoff()
+    until(lambda: tel.flight_mode() == FlightMode.TAKEOFF, 5, "TAKEOFF")
+    until(lambda: tel.in_air(), 20, "in air")
+    until(lambda: tel.flight_mode() == FlightMode.ALTCTL, 30, "ALTCTL after takeoff")
+    assert abs(tel.position().relative_altitude_m - 3.0) < 0.05
+
+    # Offboard: a position (altitude) setpoint, then an attitude setpoint.
+    offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -4.0, 0.0))
+    offboard.start()
+    until(lambda: tel.flight_mode() == FlightMode.OFFBOARD, 5, "OFFBOARD")
+    until(lambda: abs(tel.position().relative_altitude_m - 4.0) < 0.03, 30, "4 m in OFFBOARD")
+    offboard.set_attitude(Attitude(5.0, 0.0, 0.0, 0.5))
+    until(lambda: abs(tel.attitude_euler().roll_deg - 5.0) < 0.3, 20,
+          lambda: f"5 deg roll in OFFBOARD: {tel.attitude_euler()}, mode {tel.flight_mode()}")
+    assert abs(tel.position().relative_altitude_m - 4.0) < 0.1, "altitude held while rolled"
+    offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.5))
+    until(lambda: abs(tel.attitude_euler().roll_deg) < 0.3, 20, "level again")
+    assert offboard.is_active()
+    offboard.stop()  # MAVSDK switches to Hold: AUTO.LOITER, which holds like ALTCTL
+    until(lambda: tel.flight_mode() == FlightMode.HOLD, 5, "HOLD after offboard stop")
+
+    action.land()
+    until(lambda: tel.flight_mode() == FlightMode.LAND, 5, "LAND")
+    until(lambda: not tel.armed(), 40, "disarmed on touchdown")
+    assert tel.landed_state() == LandedState.ON_GROUND
+    assert abs(tel.position().relative_altitude_m) < 0.05
+    # Disarmed: takeoff is refused.
+    with pytest.raises(ActionError):
+        action.takeoff()
+
+    # The failure plugin sends MAV_CMD_INJECT_FAILURE with unit, type and instance, and NaN
+    # in param4/param5: OFF (a total loss) and OK (clear) work; SLOW is denied, because its
+    # size (param4, the fraction lost) cannot be given through MAVSDK (use pymavlink:
+    # ftquad_gcs.Vehicle.inject_failure); other types and units are unsupported.
+    failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, 2)
+    failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OK, 2)
+    for unit, kind, result in ((FailureUnit.SYSTEM_MOTOR, FailureType.SLOW, "DENIED"),
+                               (FailureUnit.SYSTEM_MOTOR, FailureType.STUCK, "UNSUPPORTED"),
+                               (FailureUnit.SENSOR_GPS, FailureType.OFF, "UNSUPPORTED")):
+        with pytest.raises(FailureError) as e:
+            failure.inject(unit, kind, 2)
+        assert result in str(e.value), (unit, kind, str(e.value))
