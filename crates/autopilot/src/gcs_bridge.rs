@@ -32,7 +32,7 @@ use link::gcs::{
     VehicleCommand,
 };
 use link::sim::time_usec;
-use link::{AutopilotLink, CommandOutcome, LinkError};
+use link::{AutopilotLink, CommandOutcome, FailureCommand, LinkError};
 use scenario::{OutputMapping, Scenario, Trajectory};
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
@@ -290,6 +290,15 @@ impl FlightComputer {
     /// changes, failure injections (forwarded on `link`). Call it between steps and while
     /// waiting for samples.
     pub fn poll(&mut self, link: &mut AutopilotLink) -> Result<u64, LinkError> {
+        self.poll_with(&mut |c| link.send_inject_failure(c))
+    }
+
+    /// [`FlightComputer::poll`] with the failure injections handed to `forward` (`Ok(false)`:
+    /// no plant to forward to).
+    pub fn poll_with(
+        &mut self,
+        forward: &mut dyn FnMut(&FailureCommand) -> Result<bool, LinkError>,
+    ) -> Result<u64, LinkError> {
         let mut forwarded = 0;
         // Injections the plant never answered.
         while let Some((ticket, at)) = self.pending_injections.front().copied() {
@@ -309,7 +318,7 @@ impl FlightComputer {
                     ticket,
                     command: VehicleCommand::InjectFailure(c),
                 } => {
-                    if link.send_inject_failure(&c)? {
+                    if forward(&c)? {
                         self.pending_injections.push_back((ticket, Instant::now()));
                         forwarded += 1;
                     } else {

@@ -6,7 +6,7 @@
 //! - [`sim`]: the sim link (PX4's simulator protocol): `ODOMETRY`, `HIL_STATE_QUATERNION`,
 //!   `HIL_SENSOR`, `HIL_ACTUATOR_CONTROLS`, `MAV_CMD_INJECT_FAILURE`, and the two typed ends
 //!   [`PlantLink`] and [`AutopilotLink`].
-//! - [`gcs`]: the GCS links, on tokio in their own thread ([`GcsHub`]).
+//! - [`gcs`]: the GCS links, on tokio in their own thread ([`gcs::Gcs`], [`gcs::ControlPort`]).
 //!
 //! Architecture invariant: no other crate names a MAVLink message; binaries talk to links in
 //! the project's own types (`RigidState`, `SensorSample`, [`ActuatorCommand`],
@@ -21,7 +21,6 @@ pub mod transport;
 
 pub use endpoint::{Endpoint, Scheme};
 pub use error::{CodecError, CommandError, EndpointError, LinkError};
-pub use gcs::{GcsHub, GcsIn};
 pub use sim::{
     ActuatorCommand, AutopilotIn, AutopilotLink, CommandOutcome, FailureCommand, GeoOrigin, Motors,
     PlantIn, PlantLink, SimStats, StateSample, StateSource,

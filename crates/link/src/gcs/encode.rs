@@ -111,6 +111,18 @@ pub fn named_value_float(name: &str, value: f64, time_boot_ms: u32) -> MavMessag
     })
 }
 
+/// The MAVLink command id of `MAV_CMD_INJECT_FAILURE`, for matching relayed acks.
+pub fn inject_failure_command_id() -> u16 {
+    mavlink::dialects::common::MavCmd::MAV_CMD_INJECT_FAILURE as u16
+}
+
+/// The name of a MAVLink command id, for logs.
+pub fn command_name(command: u16) -> String {
+    use num_traits::FromPrimitive;
+    mavlink::dialects::common::MavCmd::from_u16(command)
+        .map_or_else(|| format!("command {command}"), |c| format!("{c:?}"))
+}
+
 /// `time_boot_ms` of an autopilot time in µs (wraps after 49 days, as the field does).
 pub fn time_boot_ms(time_us: u64) -> u32 {
     (time_us / 1000) as u32

@@ -30,7 +30,6 @@
 pub mod core;
 pub mod encode;
 pub mod hub;
-mod minimal;
 pub mod mode;
 pub mod persist;
 pub mod port;
@@ -41,16 +40,17 @@ pub mod types;
 mod tests;
 
 pub use self::core::{CoreConfig, Dest, Disposition, GcsCore, Output};
-pub use encode::{FAULT_ESTIMATE_NAMES, heartbeat, named_value_float};
+pub use encode::{
+    FAULT_ESTIMATE_NAMES, command_name, heartbeat, inject_failure_command_id, named_value_float,
+};
 pub use hub::{Gcs, GcsConfig, GcsCounters, LinkCounters, PeerTable};
-pub use minimal::{GcsHub, GcsIn, command_name, inject_failure_command_id};
 pub use mode::{
     PX4_AUTO_SUB_MODE_LAND, PX4_AUTO_SUB_MODE_LOITER, PX4_AUTO_SUB_MODE_MISSION,
     PX4_AUTO_SUB_MODE_TAKEOFF, PX4_MAIN_MODE_ALTCTL, PX4_MAIN_MODE_AUTO, PX4_MAIN_MODE_OFFBOARD,
     Px4Mode, px4_custom_mode,
 };
 pub use persist::{ParamFileError, load_params, write_atomically};
-pub use port::ControlPort;
+pub use port::{ControlPort, Loopback};
 pub use streams::{STREAMS, Stream, StreamDef};
 pub use types::{
     Event, LandedState, Origin, Request, Setpoint, Severity, Snapshot, SystemState, Ticket,

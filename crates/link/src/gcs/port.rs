@@ -134,3 +134,86 @@ impl ControlPort {
         self.shared.events_dropped.load(Ordering::Relaxed)
     }
 }
+
+/// The GCS side of a [`ControlPort`] without sockets: for tests and tools that embed the
+/// control loop. Requests go in as a ground station's would (already decoded and validated);
+/// snapshots and events come out.
+#[derive(Debug)]
+pub struct Loopback {
+    requests: std::sync::mpsc::SyncSender<Request>,
+    snapshots: tokio::sync::mpsc::Receiver<Snapshot>,
+    events: tokio::sync::mpsc::Receiver<Event>,
+    shared: Arc<Shared>,
+}
+
+impl Loopback {
+    /// A port whose snapshots are due every `snapshot_period_us` of autopilot time, and its
+    /// other end.
+    pub fn new(snapshot_period_us: u64) -> (ControlPort, Loopback) {
+        let (req_tx, req_rx) = std::sync::mpsc::sync_channel(super::hub::REQUEST_QUEUE);
+        let (snap_tx, snap_rx) = tokio::sync::mpsc::channel(super::hub::SNAPSHOT_QUEUE);
+        let (ev_tx, ev_rx) = tokio::sync::mpsc::channel(super::hub::EVENT_QUEUE);
+        let shared = Arc::new(Shared::new(snapshot_period_us));
+        let port = ControlPort {
+            requests: req_rx,
+            snapshots: snap_tx,
+            events: ev_tx,
+            shared: shared.clone(),
+            next_snapshot_us: None,
+        };
+        (
+            port,
+            Loopback {
+                requests: req_tx,
+                snapshots: snap_rx,
+                events: ev_rx,
+                shared,
+            },
+        )
+    }
+
+    /// Queues a request; false when the queue is full.
+    pub fn request(&self, r: Request) -> bool {
+        self.requests.try_send(r).is_ok()
+    }
+
+    /// Queues a command from a ground station at 127.0.0.1:14550 (system 255, component
+    /// 190) and returns its ticket (the [`Event::CommandAck`] carries it back).
+    pub fn command(&self, command: super::types::VehicleCommand) -> Ticket {
+        use super::types::VehicleCommand as V;
+        let id = match command {
+            V::Arm { .. } | V::Disarm { .. } => 400,
+            V::Takeoff { .. } => 22,
+            V::Land => 21,
+            V::SetMode(_) => 176,
+            V::InjectFailure(_) => 420,
+        };
+        let origin = super::types::Origin {
+            link: 0,
+            peer: std::net::SocketAddr::from(([127, 0, 0, 1], 14550)),
+            system_id: 255,
+            component_id: 190,
+        };
+        let ticket = Ticket {
+            origin,
+            command: id,
+        };
+        self.request(Request::Command { ticket, command });
+        ticket
+    }
+
+    /// Snapshots published since the last call.
+    pub fn snapshots(&mut self) -> Vec<Snapshot> {
+        std::iter::from_fn(|| self.snapshots.try_recv().ok()).collect()
+    }
+
+    /// Events (acks, texts) since the last call.
+    pub fn events(&mut self) -> Vec<Event> {
+        std::iter::from_fn(|| self.events.try_recv().ok()).collect()
+    }
+
+    /// Pretends a ground station was just heard (for the GCS-loss failsafe).
+    pub fn heard(&self) {
+        self.shared.heard_now();
+    }
+}

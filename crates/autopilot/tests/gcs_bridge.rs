@@ -1,0 +1,263 @@
+//! The flight computer with ground-station requests, in one process and without sockets
+//! (`link::gcs::Loopback`), flying the rigid body of `sil up`'s built-in scenario.
+
+use autopilot::gcs_bridge::{FlightComputer, Start, initial_params};
+use dobc::Law;
+use link::gcs::{Event, Loopback, Px4Mode, Request, Setpoint, Snapshot, VehicleCommand};
+use link::{CommandOutcome, FailureCommand, Motors};
+use plant::{FaultEvent, FaultKind, Plant};
+use scenario::Scenario;
+
+struct Sim {
+    scenario: Scenario,
+    plant: Box<dyn Plant + Send>,
+    fc: FlightComputer,
+    gcs: Loopback,
+    k: u64,
+    forwarded: Vec<FailureCommand>,
+    last_force_n: dobc::Vec4,
+    events: Vec<Event>,
+    snapshots: Vec<Snapshot>,
+}
+
+impl Sim {
+    fn new() -> Self {
+        let scenario =
+            Scenario::from_toml_str(sil::up::INTERACTIVE_SCENARIO, "interactive.toml").unwrap();
+        let (params, problems) = initial_params(&scenario, Law::Dobc);
+        assert!(problems.is_empty(), "{problems:?}");
+        // Snapshots every 20 ms of autopilot time, as the default DF stream needs.
+        let (port, gcs) = Loopback::new(20_000);
+        let fc = FlightComputer::new(
+            &scenario,
+            scenario.rate_hz,
+            params,
+            Start::Ground,
+            Some(port),
+        );
+        Self {
+            plant: scenario.build_plant(),
+            scenario,
+            fc,
+            gcs,
+            k: 0,
+            forwarded: Vec::new(),
+            last_force_n: dobc::Vec4::zeros(),
+            events: Vec::new(),
+            snapshots: Vec::new(),
+        }
+    }
+
+    fn t_s(&self) -> f64 {
+        self.k as f64 * self.scenario.dt_s
+    }
+
+    /// One control step: drain requests, step, apply the forces to the plant.
+    fn step(&mut self) {
+        let forwarded = &mut self.forwarded;
+        self.fc
+            .poll_with(&mut |c| {
+                forwarded.push(*c);
+                Ok(true)
+            })
+            .unwrap();
+        let state = self.plant.truth().state;
+        let s = self.fc.step(self.t_s(), &state);
+        self.last_force_n = s.status.force_n;
+        self.plant.step(self.scenario.dt_s, &s.status.force_n);
+        self.k += 1;
+        self.events.extend(self.gcs.events());
+        self.snapshots.extend(self.gcs.snapshots());
+    }
+
+    fn run_s(&mut self, seconds: f64) {
+        let n = (seconds / self.scenario.dt_s).round() as u64;
+        for _ in 0..n {
+            self.step();
+        }
+    }
+
+    fn acks(&self) -> Vec<(u16, CommandOutcome)> {
+        self.events
+            .iter()
+            .filter_map(|e| match e {
+                Event::CommandAck { ticket, outcome } => Some((ticket.command_id(), *outcome)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn texts(&self) -> Vec<String> {
+        self.events
+            .iter()
+            .filter_map(|e| match e {
+                Event::StatusText { text, .. } => Some(text.as_str().to_owned()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn altitude_m(&self) -> f64 {
+        -self.plant.truth().state.position_ned_m.z
+    }
+
+    fn last(&self) -> Snapshot {
+        *self.snapshots.last().expect("snapshots")
+    }
+}
+
+#[test]
+fn on_the_ground_disarmed_and_takeoff_is_refused_until_armed() {
+    let mut sim = Sim::new();
+    sim.run_s(0.5);
+    let s = sim.last();
+    assert!(!s.armed);
+    assert_eq!(s.mode, Px4Mode::ALTCTL);
+    assert_eq!(s.landed, link::gcs::LandedState::OnGround);
+    assert!(s.prearm_ok);
+    assert_eq!(sim.last_force_n, dobc::Vec4::zeros(), "disarmed: no force");
+    assert!(sim.altitude_m().abs() < 1e-9);
+    // 25 snapshots in 0.5 s: one per 20 ms of autopilot time.
+    assert!(
+        (25..=26).contains(&sim.snapshots.len()),
+        "{}",
+        sim.snapshots.len()
+    );
+
+    sim.gcs.command(VehicleCommand::Takeoff {
+        altitude_m: Some(2.0),
+    });
+    sim.run_s(0.01);
+    assert_eq!(sim.acks(), vec![(22, CommandOutcome::Denied)]);
+    assert!(
+        sim.texts().iter().any(|t| t == "refused: not armed"),
+        "{:?}",
+        sim.texts()
+    );
+}
+
+#[test]
+fn takeoff_hold_fault_detected_law_switch_at_the_next_step_and_land() {
+    let mut sim = Sim::new();
+    sim.run_s(0.1);
+    sim.gcs.command(VehicleCommand::Arm { force: false });
+    sim.gcs.command(VehicleCommand::Takeoff {
+        altitude_m: Some(2.0),
+    });
+    sim.run_s(10.0);
+    assert_eq!(
+        sim.acks(),
+        vec![
+            (400, CommandOutcome::Accepted),
+            (22, CommandOutcome::Accepted)
+        ]
+    );
+    let s = sim.last();
+    assert!(s.armed && s.mode == Px4Mode::ALTCTL, "{s:?}");
+    assert!(
+        (sim.altitude_m() - 2.0).abs() < 0.01,
+        "{}",
+        sim.altitude_m()
+    );
+
+    // A 30 % loss on motor 2, applied in the plant (the autopilot never sees it): the
+    // detector names motor 2 within 0.3 s of onset and the snapshot's health follows.
+    let onset_s = sim.t_s();
+    sim.plant.faults_mut().inject(FaultEvent {
+        motor: 1,
+        start_s: onset_s,
+        ramp_s: 0.0,
+        end_s: None,
+        kind: FaultKind::Partial { fraction: 0.3 },
+    });
+    let n0 = sim.events.len();
+    let mut detected_at = None;
+    for _ in 0..3000 {
+        sim.step();
+        if detected_at.is_none()
+            && sim.events[n0..]
+                .iter()
+                .any(|e| matches!(e, Event::StatusText { text, .. } if text.as_str().starts_with("motor 2: thrust loss")))
+        {
+            detected_at = Some(sim.t_s());
+        }
+    }
+    let delay_s = detected_at.expect("motor 2 reported") - onset_s;
+    assert!(delay_s <= 0.3, "detection delay {delay_s} s");
+    assert_eq!(sim.last().motor_fault, [false, true, false, false]);
+    assert!(!sim.last().motors_healthy());
+    assert!(
+        (sim.altitude_m() - 2.0).abs() < 0.05,
+        "{}",
+        sim.altitude_m()
+    );
+    let df2 = sim.last().df_hat_n[1];
+    assert!(
+        (df2 + 0.3 * sim.last_force_n[1]).abs() < 0.05,
+        "ΔF̂2 = {df2}, F2 = {}",
+        sim.last_force_n[1]
+    );
+
+    // DOBC_EN = 0 from the next step: motor 2's command drops by the compensation −ΔF̂2.
+    let before = sim.last_force_n[1];
+    let en = fcs::params::index_of("DOBC_EN").unwrap();
+    assert!(sim.gcs.request(Request::Param {
+        index: en,
+        value: 0.0
+    }));
+    sim.step();
+    let jump = before - sim.last_force_n[1];
+    assert!(
+        (jump - (-df2)).abs() < 0.1,
+        "F2 {before} → {} (ΔF̂2 = {df2})",
+        sim.last_force_n[1]
+    );
+    assert_eq!(sim.fc.law(), Law::Backstepping);
+    assert!(sim.gcs.request(Request::Param {
+        index: en,
+        value: 1.0
+    }));
+    sim.run_s(3.0);
+    assert!((sim.altitude_m() - 2.0).abs() < 0.05);
+
+    // A setpoint outside OFFBOARD is recorded, not flown; AUTO.LAND lands and disarms.
+    sim.gcs.request(Request::Setpoint {
+        origin: *sim.gcs.command(VehicleCommand::Land).origin(),
+        setpoint: Setpoint::Position {
+            altitude_m: Some(5.0),
+            climb_rate_m_s: None,
+            yaw_rad: None,
+            yaw_rate_rad_s: None,
+        },
+    });
+    sim.run_s(15.0);
+    let s = sim.last();
+    assert!(!s.armed, "disarmed on touchdown: {s:?}");
+    assert!(sim.altitude_m() < 0.01);
+    assert!(
+        sim.texts().iter().any(|t| t == "landed, disarmed"),
+        "{:?}",
+        sim.texts()
+    );
+}
+
+#[test]
+fn failure_injections_are_forwarded_and_the_plant_answer_relayed() {
+    let mut sim = Sim::new();
+    sim.run_s(0.1);
+    let c = FailureCommand::Inject {
+        motors: Motors::One(1),
+        kind: FaultKind::Partial { fraction: 0.3 },
+        ramp_s: 0.0,
+    };
+    let ticket = sim.gcs.command(VehicleCommand::InjectFailure(c));
+    sim.step();
+    assert_eq!(sim.forwarded, vec![c]);
+    assert!(sim.acks().is_empty(), "answered when the plant answers");
+    sim.fc.plant_ack(CommandOutcome::Accepted);
+    sim.step();
+    assert_eq!(
+        sim.acks(),
+        vec![(ticket.command_id(), CommandOutcome::Accepted)]
+    );
+}
