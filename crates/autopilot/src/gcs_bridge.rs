@@ -37,6 +37,10 @@ use scenario::{OutputMapping, Scenario, Trajectory};
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
+// reliability (issue 5): silent/restarted plant, sim-link drop reports.
+mod sim_watch;
+pub use sim_watch::{DROP_REPORT_PERIOD, RESTART_AFTER, SILENT_ANNOUNCE_PERIOD};
+
 /// How the flight starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Start {
@@ -74,6 +78,7 @@ pub struct FlightComputer {
     last_sample_at: Option<Instant>,
     last_mode: FlightMode,
     last_armed: bool,
+    sim_watch: sim_watch::SimWatch, // reliability: gcs_bridge/sim_watch.rs
 }
 
 fn fcs_severity(s: fcs::text::Severity) -> Severity {
@@ -231,6 +236,7 @@ impl FlightComputer {
                 Start::Ground => FlightMode::AltCtl,
             },
             last_armed: start == Start::Mission,
+            sim_watch: sim_watch::SimWatch::default(), // reliability
         }
     }
 
@@ -453,11 +459,14 @@ impl FlightComputer {
 
     /// One control step at autopilot time `t_s` with the state `state` as received.
     pub fn step(&mut self, t_s: f64, state: &RigidState) -> PilotStep {
-        self.last_sample_at = Some(Instant::now());
+        if !self.sim_watch.heard_externally() {
+            self.last_sample_at = Some(Instant::now()); // reliability: else sim_state_heard
+        }
         let xi = paper_state(state);
         let (vehicle, start) = (self.vehicle, self.start);
+        let mission_epoch_s = self.mission_epoch_s(t_s); // reliability: sim_watch.rs
         let fc = self.fc.get_or_insert_with(|| match start {
-            Start::Mission => FlightControl::new_mission_armed(&vehicle, &xi, t_s),
+            Start::Mission => FlightControl::new_mission_armed(&vehicle, &xi, mission_epoch_s),
             Start::Ground => FlightControl::new(&vehicle, &xi),
         });
         // Outside AUTO.MISSION the trajectory's start is passed too: it tells `fcs` a
@@ -546,6 +555,7 @@ impl FlightComputer {
         status: &StepStatus,
     ) {
         let t_us = time_usec(t_s);
+        let sensors_ok = self.sim_link_alive(); // reliability: stale state is unhealthy
         let Some(port) = self.port.as_mut() else {
             return;
         };
@@ -573,7 +583,7 @@ impl FlightComputer {
             system_state,
             landed: landed(out.landed),
             prearm_ok,
-            sensors_ok: true,
+            sensors_ok,
             attitude_q_wxyz: [q.w, q.i, q.j, q.k],
             euler_rad: [xi.xi1[0], xi.xi1[1], xi.xi1[2]],
             rates_frd_rad_s: [

@@ -153,7 +153,10 @@ impl Flight<'_> {
     /// Handles one message; returns the state sample if it was one.
     fn handle(&mut self, msg: AutopilotIn) -> Option<StateSample> {
         match msg {
-            AutopilotIn::State(s) => return Some(s),
+            AutopilotIn::State(s) => {
+                self.pilot.sim_state_heard(); // reliability: gcs_bridge/sim_watch.rs
+                return Some(s);
+            }
             AutopilotIn::CommandAck { command, outcome } => {
                 if command == link::gcs::inject_failure_command_id() {
                     self.pilot.plant_ack(outcome);
@@ -246,7 +249,12 @@ impl Flight<'_> {
         let mut last_rx = Instant::now();
         let mut last: Option<ActuatorCommand> = None;
         let mut reached_end = false;
+        self.pilot.fly_mission_on_sim_time(); // reliability: sim_watch.rs
         let ending = loop {
+            // reliability (sim_watch.rs): a restarted plant (clock back) starts a new flight.
+            if last.is_some_and(|c| self.pilot.plant_restarted(sample.time_usec, c.time_usec)) {
+                (last, reached_end) = (None, false);
+            }
             // The sample just received.
             match last {
                 Some(c) if sample.time_usec == c.time_usec => {
@@ -276,7 +284,8 @@ impl Flight<'_> {
                     break Err(Ending::Signal);
                 }
                 self.forward_gcs_commands()?;
-                match self.link.recv(Wait::For(POLL_PERIOD)) {
+                let wait = self.pilot.sim_watch(&mut self.link, POLL_PERIOD)?; // reliability
+                match self.link.recv(Wait::For(wait)) {
                     Err(LinkError::Closed { .. }) => {
                         break Err(if reached_end {
                             Ending::Completed
@@ -350,7 +359,9 @@ impl Flight<'_> {
                     Ok(Some(msg)) => {
                         last_rx = Instant::now();
                         if let Some(s) = self.handle(msg)
-                            && s.time_usec >= latest.time_usec
+                            && (s.time_usec >= latest.time_usec
+                                // reliability (sim_watch.rs): a restarted plant.
+                                || self.pilot.plant_restarted(s.time_usec, latest.time_usec))
                         {
                             latest = s;
                         }
@@ -363,6 +374,7 @@ impl Flight<'_> {
             if last_rx.elapsed() >= self.options.sim_timeout {
                 break Ending::SimSilent;
             }
+            self.pilot.sim_watch(&mut self.link, Duration::ZERO)?; // reliability
             self.forward_gcs_commands()?;
             let t_usec = time_usec(k as f64 * dt_s);
             self.control(t_usec, &latest, false)?;
