@@ -232,6 +232,24 @@ impl GcsCore {
                 self.command(origin, args, out)
             }
             MavMessage::COMMAND_INT(d) => self.command(origin, command_int_args(d), out),
+            // The old SET_MODE message: as MAV_CMD_DO_SET_MODE (PX4 answers it with that
+            // command's COMMAND_ACK too).
+            MavMessage::SET_MODE(d) => {
+                let mode = Px4Mode::from_custom_mode(d.custom_mode);
+                let args = CommandArgs {
+                    command: MavCmd::MAV_CMD_DO_SET_MODE,
+                    params: [
+                        f32::from(d.base_mode.bits()),
+                        f32::from(mode.main),
+                        f32::from(mode.sub),
+                        0.0,
+                        0.0,
+                        0.0,
+                        0.0,
+                    ],
+                };
+                self.command(origin, args, out)
+            }
             MavMessage::PARAM_REQUEST_LIST(_) => {
                 for i in 0..self.params.len() {
                     if let Some(m) = self.param_value(i) {

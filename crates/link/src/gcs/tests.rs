@@ -959,3 +959,22 @@ mod loopback {
         assert!(sent_att && got_hb && n > 20, "{n} records");
     }
 }
+
+#[test]
+fn the_set_mode_message_is_handled_as_do_set_mode() {
+    let mut c = core(1);
+    let m = MavMessage::SET_MODE(SET_MODE_DATA {
+        custom_mode: Px4Mode::AUTO_LAND.custom_mode(),
+        target_system: 1,
+        base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    });
+    let (_, out) = run(&mut c, m);
+    assert_eq!(
+        vehicle_commands(&out),
+        vec![VehicleCommand::SetMode(Px4Mode::AUTO_LAND)]
+    );
+    let Request::Command { ticket, .. } = requests(&out)[0] else {
+        panic!()
+    };
+    assert_eq!(ticket.command_id(), MavCmd::MAV_CMD_DO_SET_MODE as u16);
+}
