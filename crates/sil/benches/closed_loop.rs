@@ -7,7 +7,7 @@
 //! - its parts: the plant's RK4 step alone, and truth → paper state.
 //! - `paper run 25 s`: a whole 25 001-sample run with logging, as `sil batch` does it.
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use dobc::kinematics::paper_state;
 use dobc::{Dobc, Law};
 use plant::{PaperPlant, Plant};
@@ -71,13 +71,29 @@ fn bench_closed_loop(c: &mut Criterion) {
         );
     }
 
-    let mut plant = scenario.build_plant();
-    for _ in 0..start_k {
-        plant.step(scenario.dt_s, &dobc::Vec4::repeat(4.905));
+    // The parts, at the same point of the same closed-loop run (t = 18 s): one RK4 step of the
+    // paper plant (a fresh clone per iteration, cloned outside the timing), and the conversion
+    // of its truth to the paper's coordinates that the loop does at every sample.
+    let mut plant = PaperPlant::new(scenario.model, scenario.initial, scenario.faults.clone());
+    let mut ctl = Dobc::new(
+        scenario.model,
+        scenario.gains,
+        Law::Dobc,
+        scenario.dt_s,
+        &scenario.initial,
+    );
+    let mut force = dobc::Vec4::zeros();
+    for k in 0..start_k {
+        let r = scenario.reference.eval(scenario.time_of_step(k));
+        force = ctl.step(plant.state(), &r).force_n;
+        plant.step(scenario.dt_s, &force);
     }
-    let force = dobc::Vec4::new(5.1, 4.9, 5.3, 4.8);
     c.bench_function("paper plant RK4 step (3 faults active)", |b| {
-        b.iter(|| plant.step(black_box(scenario.dt_s), black_box(&force)))
+        b.iter_batched_ref(
+            || plant.clone(),
+            |p| p.step(black_box(scenario.dt_s), black_box(&force)),
+            BatchSize::SmallInput,
+        )
     });
     c.bench_function("truth → paper state", |b| {
         b.iter(|| black_box(paper_state(&black_box(&plant).truth().state)))
