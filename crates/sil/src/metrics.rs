@@ -190,7 +190,7 @@ pub struct RunMetrics {
 }
 
 /// Converts a tracking error (rad, rad, rad, m) to report units (deg, deg, deg, m).
-pub fn to_report_units(e: &Vec4) -> Vec4 {
+fn to_report_units(e: &Vec4) -> Vec4 {
     Vec4::new(
         e[0].to_degrees(),
         e[1].to_degrees(),

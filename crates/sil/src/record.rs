@@ -74,11 +74,3 @@ impl RunRecord {
         }
     }
 }
-
-/// The law with this [`Law::name`] ("dobc", "backstepping"), as in `metrics.json` and the
-/// report's directory names.
-pub fn law_from_name(name: &str) -> Option<Law> {
-    [Law::Dobc, Law::Backstepping]
-        .into_iter()
-        .find(|l| l.name() == name)
-}
