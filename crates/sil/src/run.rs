@@ -66,6 +66,11 @@ pub struct RunArgs {
     /// Wall-clock limit per flight [s] (default: 60 s plus twice the expected duration).
     #[arg(long, value_name = "S")]
     pub timeout: Option<f64>,
+    /// Start both processes under SCHED_FIFO at this priority (1–99, through `chrt -f`), so
+    /// the real-time loops keep their deadlines on a loaded machine. Real time only: lockstep
+    /// is fastest under the default scheduler (docs/performance.md).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(1..=99))]
+    pub rt_priority: Option<u8>,
 }
 
 /// Maps plant-sim's address to the address the autopilot is told to send to (tests put a
@@ -89,6 +94,8 @@ pub struct FlightOptions {
     pub autopilot_args: Vec<String>,
     /// Put something between the two (`None`: the autopilot talks to plant-sim directly).
     pub relay: Option<Relay>,
+    /// Run both under SCHED_FIFO at this priority (`chrt -f N`).
+    pub rt_priority: Option<u8>,
 }
 
 impl std::fmt::Debug for FlightOptions {
@@ -100,6 +107,7 @@ impl std::fmt::Debug for FlightOptions {
             .field("plant_args", &self.plant_args)
             .field("autopilot_args", &self.autopilot_args)
             .field("relay", &self.relay.is_some())
+            .field("rt_priority", &self.rt_priority)
             .finish()
     }
 }
@@ -114,6 +122,7 @@ impl FlightOptions {
             plant_args: Vec::new(),
             autopilot_args: Vec::new(),
             relay: None,
+            rt_priority: None,
         }
     }
 }
@@ -277,7 +286,16 @@ pub fn fly(
         ))
     };
 
-    let mut plant_cmd = Command::new(&bins.plant_sim);
+    // Under SCHED_FIFO, through chrt (which execs the program: the PID is the program's).
+    let command = |program: &Path| match options.rt_priority {
+        Some(p) => {
+            let mut c = Command::new("chrt");
+            c.args(["-f", &p.to_string()]).arg(program);
+            c
+        }
+        None => Command::new(program),
+    };
+    let mut plant_cmd = command(&bins.plant_sim);
     plant_cmd
         .args(["--sim", "udpin:127.0.0.1:0"])
         .args(&scenario_args)
@@ -325,7 +343,7 @@ pub fn fly(
         addr = relay(addr)?;
     }
 
-    let mut autopilot_cmd = Command::new(&bins.autopilot);
+    let mut autopilot_cmd = command(&bins.autopilot);
     autopilot_cmd
         .arg("--sim")
         .arg(format!("udpout:{addr}"))
@@ -612,6 +630,7 @@ pub fn main(args: &RunArgs) -> anyhow::Result<ExitCode> {
         plant_args: Vec::new(),
         autopilot_args: Vec::new(),
         relay: None,
+        rt_priority: args.rt_priority,
     };
     run_and_report(
         &scenario,
