@@ -78,6 +78,9 @@ pub struct FlightComputer {
     last_sample_at: Option<Instant>,
     last_mode: FlightMode,
     last_armed: bool,
+    /// The last accepted setpoint: when it came (wall clock) and when it was last applied
+    /// (autopilot clock).
+    last_setpoint: Option<(modes::Setpoint, Instant, f64)>,
     sim_watch: sim_watch::SimWatch, // reliability: gcs_bridge/sim_watch.rs
 }
 
@@ -236,6 +239,7 @@ impl FlightComputer {
                 Start::Ground => FlightMode::AltCtl,
             },
             last_armed: start == Start::Mission,
+            last_setpoint: None,
             sim_watch: sim_watch::SimWatch::default(), // reliability
         }
     }
@@ -415,13 +419,36 @@ impl FlightComputer {
                 yaw_rad,
             },
         };
-        if let Err(e) = fc.setpoint(&s, self.last_t_s, &self.params) {
-            self.status(
+        match fc.setpoint(&s, self.last_t_s, &self.params) {
+            Ok(_) => self.last_setpoint = Some((s, Instant::now(), self.last_t_s)),
+            Err(e) => self.status(
                 Severity::Warning,
                 &fcs::text::Text::format(format_args!("{e}")),
-            );
+            ),
         }
         self.drain_notices();
+    }
+
+    /// The OFFBOARD stream is a ground station's liveness, and GCS liveness is measured on
+    /// the wall clock (interface.md): when the lockstep runs faster than real time, a tool
+    /// streaming at 20 Hz wall sends only 20 / speed setpoints per autopilot second, and
+    /// `fcs`'s `COM_OF_LOSS_T` (autopilot clock) would trip although the stream is alive.
+    /// So while the last setpoint is younger than `COM_OF_LOSS_T` of wall time, it is
+    /// re-applied once half of `COM_OF_LOSS_T` of autopilot time has passed. The stream is
+    /// lost when it is silent for `COM_OF_LOSS_T` on both clocks.
+    fn keep_offboard_stream_alive(&mut self, t_s: f64) {
+        let Some((sp, wall, sim_t)) = self.last_setpoint else {
+            return;
+        };
+        let Some(fc) = self.fc.as_mut() else { return };
+        let loss_s = self.params.f64(Param::COM_OF_LOSS_T);
+        if fc.mode() == FlightMode::Offboard
+            && t_s - sim_t >= 0.5 * loss_s
+            && wall.elapsed().as_secs_f64() <= loss_s
+            && fc.setpoint(&sp, t_s, &self.params).is_ok()
+        {
+            self.last_setpoint = Some((sp, wall, t_s));
+        }
     }
 
     fn param(&mut self, index: usize, value: f32) {
@@ -465,6 +492,7 @@ impl FlightComputer {
         let xi = paper_state(state);
         let (vehicle, start) = (self.vehicle, self.start);
         let mission_epoch_s = self.mission_epoch_s(t_s); // reliability: sim_watch.rs
+        self.keep_offboard_stream_alive(t_s);
         let fc = self.fc.get_or_insert_with(|| match start {
             Start::Mission => FlightControl::new_mission_armed(&vehicle, &xi, mission_epoch_s),
             Start::Ground => FlightControl::new(&vehicle, &xi),

@@ -261,3 +261,54 @@ fn failure_injections_are_forwarded_and_the_plant_answer_relayed() {
         vec![(ticket.command_id(), CommandOutcome::Accepted)]
     );
 }
+
+#[test]
+fn offboard_stream_liveness_is_kept_on_the_wall_clock_when_the_sim_runs_faster() {
+    let mut sim = Sim::new();
+    sim.run_s(0.1);
+    sim.gcs.command(VehicleCommand::Arm { force: false });
+    sim.gcs.command(VehicleCommand::Takeoff {
+        altitude_m: Some(2.0),
+    });
+    sim.run_s(8.0);
+    let origin = *sim
+        .gcs
+        .command(VehicleCommand::SetMode(Px4Mode::ALTCTL))
+        .origin();
+    let up = Setpoint::Position {
+        altitude_m: Some(3.0),
+        climb_rate_m_s: None,
+        yaw_rad: None,
+        yaw_rate_rad_s: None,
+    };
+    sim.gcs.request(Request::Setpoint {
+        origin,
+        setpoint: up,
+    });
+    sim.gcs.command(VehicleCommand::SetMode(Px4Mode::OFFBOARD));
+    // One setpoint, then 4 s of autopilot time in a few milliseconds of wall time: a ground
+    // tool streaming at wall rate could not have sent more, and the stream is alive.
+    let t0 = std::time::Instant::now();
+    sim.run_s(4.0);
+    assert!(
+        t0.elapsed().as_secs_f64() < 0.25,
+        "the test needs the sim faster than real time"
+    );
+    assert_eq!(sim.last().mode, Px4Mode::OFFBOARD, "{:?}", sim.texts());
+    assert!(
+        (sim.altitude_m() - 3.0).abs() < 0.02,
+        "{}",
+        sim.altitude_m()
+    );
+    // Silent for longer than COM_OF_LOSS_T (0.3 s) of wall time and of autopilot time: lost.
+    std::thread::sleep(std::time::Duration::from_millis(400));
+    sim.run_s(0.5);
+    assert_eq!(sim.last().mode, Px4Mode::ALTCTL);
+    assert!(
+        sim.texts()
+            .iter()
+            .any(|t| t == "failsafe: offboard lost, holding"),
+        "{:?}",
+        sim.texts()
+    );
+}

@@ -234,6 +234,8 @@ impl GcsCore {
             MavMessage::COMMAND_INT(d) => self.command(origin, command_int_args(d), out),
             // The old SET_MODE message: as MAV_CMD_DO_SET_MODE (PX4 answers it with that
             // command's COMMAND_ACK too).
+            // Deprecated in favour of the command, still sent by older tools.
+            #[allow(deprecated)]
             MavMessage::SET_MODE(d) => {
                 let mode = Px4Mode::from_custom_mode(d.custom_mode);
                 let args = CommandArgs {

@@ -961,6 +961,7 @@ mod loopback {
 }
 
 #[test]
+#[allow(deprecated)] // SET_MODE is deprecated, and still sent by older tools
 fn the_set_mode_message_is_handled_as_do_set_mode() {
     let mut c = core(1);
     let m = MavMessage::SET_MODE(SET_MODE_DATA {
