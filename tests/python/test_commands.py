@@ -68,6 +68,9 @@ def test_commands_on_the_ground_are_answered_and_refusals_say_why(vehicle):
     for cmd in (mavlink.MAV_CMD_DO_SET_SERVO, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,
                 mavlink.MAV_CMD_PREFLIGHT_CALIBRATION, mavlink.MAV_CMD_DO_REPOSITION):
         assert v.command(cmd, 0, 0, 0, 0, 0, 0, 0) == UNSUPPORTED, cmd
+    # A command id MAVLink's common dialect does not define (the Rust decoder cannot name it):
+    # still answered, by number.
+    assert v.command(42_999) == UNSUPPORTED
 
     # Arm, disarm.
     m = v.mark()

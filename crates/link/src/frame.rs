@@ -144,6 +144,14 @@ impl Encoder {
         }
     }
 
+    /// Takes the next sequence number (for a frame built by other means, e.g. a
+    /// `COMMAND_ACK` for a command id the dialect cannot name: `gcs::core::RawAck`).
+    pub fn next_sequence(&mut self) -> u8 {
+        let s = self.sequence;
+        self.sequence = self.sequence.wrapping_add(1);
+        s
+    }
+
     /// Appends one MAVLink 2 frame of `message` to `out` (no allocation once `out` has room).
     pub fn encode(&mut self, message: &MavMessage, out: &mut Vec<u8>) {
         let mut raw = MAVLinkV2MessageRaw::new();

@@ -55,6 +55,56 @@ pub enum Output {
     Request(Request),
     /// Parameters changed: persist this text (`fcs::params::ParamStore::to_text`).
     PersistParams(String),
+    /// A `COMMAND_ACK` for a command id this dialect has no name for (the `mavlink` crate's
+    /// `MavCmd` cannot hold it, so the transport writes the id into the frame itself).
+    SendRawAck(Dest, RawAck),
+}
+
+/// A `COMMAND_ACK` by number.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RawAck {
+    /// The command id as received.
+    pub command: u16,
+    /// The result.
+    pub result: MavResult,
+    /// The sender, addressed by the answer.
+    pub target_system: u8,
+    /// The sender's component.
+    pub target_component: u8,
+}
+
+impl RawAck {
+    /// The frame bytes (MAVLink 2) of this answer, from system 1 component 1 with `sequence`.
+    pub fn encode(&self, sequence: u8) -> Vec<u8> {
+        // Encode with a placeholder command, then write the real id into the payload
+        // (`command` is the first field, little-endian) and recompute the checksum. The
+        // result byte after it is never zero for a refusal, so MAVLink 2's trailing-zero
+        // truncation keeps both bytes of the id.
+        let placeholder = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            result: self.result,
+            progress: 0,
+            result_param2: 0,
+            target_system: self.target_system,
+            target_component: self.target_component,
+        });
+        let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+        let header = MavHeader {
+            system_id: u32::from(SYSTEM_ID),
+            component_id: AUTOPILOT_COMPONENT_ID,
+            sequence,
+        };
+        raw.serialize_message(header, &placeholder);
+        let mut bytes = raw.raw_bytes().to_vec();
+        const PAYLOAD: usize = 10;
+        let len = usize::from(bytes[1]);
+        if len >= 2 {
+            bytes[PAYLOAD..PAYLOAD + 2].copy_from_slice(&self.command.to_le_bytes());
+            let crc = mavlink::calculate_crc(&bytes[1..PAYLOAD + len], MavMessage::extra_crc(77));
+            bytes[PAYLOAD + len..PAYLOAD + len + 2].copy_from_slice(&crc.to_le_bytes());
+        }
+        bytes
+    }
 }
 
 /// How an incoming message was classified (for counters).
@@ -306,6 +356,70 @@ impl GcsCore {
             }
             _ => Disposition::Ignored,
         }
+    }
+
+    /// A frame with a good checksum whose payload does not decode (`frame` is the whole
+    /// frame). A `COMMAND_LONG` or `COMMAND_INT` is still answered, as MAVLink expects: a
+    /// command id this dialect does not know gets `MAV_RESULT_UNSUPPORTED`; a known command
+    /// with an invalid field (an enum value out of range) gets `MAV_RESULT_DENIED`. Returns
+    /// true when it was such a command and for us.
+    pub fn on_undecodable(
+        &mut self,
+        link: usize,
+        peer: SocketAddr,
+        frame: &[u8],
+        out: &mut Vec<Output>,
+    ) -> bool {
+        const COMMAND_INT: u32 = 75;
+        const COMMAND_LONG: u32 = 76;
+        let (sys, comp, msgid, payload) = match frame.first() {
+            Some(0xFD) if frame.len() >= 12 => {
+                let len = usize::from(frame[1]);
+                let end = (10 + len).min(frame.len());
+                (
+                    frame[5],
+                    frame[6],
+                    u32::from_le_bytes([frame[7], frame[8], frame[9], 0]),
+                    &frame[10..end],
+                )
+            }
+            Some(0xFE) if frame.len() >= 8 => {
+                let len = usize::from(frame[1]);
+                let end = (6 + len).min(frame.len());
+                (frame[3], frame[4], u32::from(frame[5]), &frame[6..end])
+            }
+            _ => return false,
+        };
+        if msgid != COMMAND_LONG && msgid != COMMAND_INT {
+            return false;
+        }
+        // Both messages have command (u16) at 28, target system at 30, component at 31;
+        // MAVLink 2 drops trailing zero bytes, which read as zeros.
+        let byte = |i: usize| payload.get(i).copied().unwrap_or(0);
+        let command = u16::from_le_bytes([byte(28), byte(29)]);
+        let (target_system, target_component) = (byte(30), byte(31));
+        if (target_system != 0 && target_system != SYSTEM_ID)
+            || (target_component != 0 && target_component != AUTOPILOT_COMPONENT_ID)
+            || (sys == SYSTEM_ID && comp == AUTOPILOT_COMPONENT_ID)
+        {
+            return false;
+        }
+        let known = MavCmd::from_u16(command).is_some();
+        let result = if known {
+            MavResult::MAV_RESULT_DENIED
+        } else {
+            MavResult::MAV_RESULT_UNSUPPORTED
+        };
+        out.push(Output::SendRawAck(
+            Dest::Peer { link, peer },
+            RawAck {
+                command,
+                result,
+                target_system: sys,
+                target_component: comp,
+            },
+        ));
+        true
     }
 
     /// A snapshot from the control loop: remember it, send a `HEARTBEAT` at once when the armed

@@ -533,6 +533,18 @@ impl HubTask {
                         Disposition::Handled | Disposition::Ignored => {}
                     }
                 }
+                Parsed::Dropped(DropReason::Decode)
+                    if self
+                        .core
+                        .on_undecodable(i, from, &bytes[at..at + used], out) =>
+                {
+                    // A command we cannot decode is still answered (counted as refused).
+                    c.decode_errors.fetch_add(1, Ordering::Relaxed);
+                    c.refused.fetch_add(1, Ordering::Relaxed);
+                    if let Some(t) = &mut self.links[i].tlog {
+                        let _ = t.record(now_us, &bytes[at..at + used]);
+                    }
+                }
                 Parsed::Dropped(reason) => {
                     let counter = match reason {
                         DropReason::Garbage => &c.garbage,
@@ -562,6 +574,7 @@ impl HubTask {
             for o in batch {
                 match o {
                     Output::Send(dest, message) => self.send(dest, &message),
+                    Output::SendRawAck(dest, ack) => self.send_raw_ack(dest, &ack),
                     Output::Request(r) => {
                         if self.requests.try_send(r).is_err() {
                             self.counters
@@ -585,6 +598,27 @@ impl HubTask {
                 }
             }
         }
+    }
+
+    fn send_raw_ack(&mut self, dest: Dest, ack: &super::core::RawAck) {
+        let Dest::Peer { link, peer } = dest else {
+            return;
+        };
+        let Some(l) = self.links.get_mut(link) else {
+            return;
+        };
+        // Take a sequence number from the link's encoder so the numbering stays gap-free.
+        l.buf.clear();
+        let sequence = l.encoder.next_sequence();
+        let bytes = ack.encode(sequence);
+        if let Some(t) = &mut l.tlog {
+            let _ = t.record(unix_time_us(), &bytes);
+        }
+        let c = &self.counters.links[link];
+        match l.socket.try_send_to(&bytes, peer) {
+            Ok(_) => c.frames_out.fetch_add(1, Ordering::Relaxed),
+            Err(_) => c.send_errors.fetch_add(1, Ordering::Relaxed),
+        };
     }
 
     fn send(&mut self, dest: Dest, message: &mavlink::dialects::common::MavMessage) {

@@ -979,3 +979,64 @@ fn the_set_mode_message_is_handled_as_do_set_mode() {
     };
     assert_eq!(ticket.command_id(), MavCmd::MAV_CMD_DO_SET_MODE as u16);
 }
+
+/// A COMMAND_LONG frame with a raw command id (possibly one the dialect does not know).
+fn raw_command_long(command: u16, target_system: u8, target_component: u8) -> Vec<u8> {
+    // Build a known command, then patch the id and fix the checksum.
+    let m = long(MavCmd::MAV_CMD_DO_SET_SERVO, [1.0; 7]);
+    let mut bytes = Vec::new();
+    crate::frame::Encoder::new(255, 190).encode(&m, &mut bytes);
+    let len = usize::from(bytes[1]);
+    bytes[10 + 28..10 + 30].copy_from_slice(&command.to_le_bytes());
+    bytes[10 + 30] = target_system;
+    bytes[10 + 31] = target_component;
+    let crc = mavlink::calculate_crc(&bytes[1..10 + len], <MavMessage as mavlink::Message>::extra_crc(76));
+    bytes[10 + len..10 + len + 2].copy_from_slice(&crc.to_le_bytes());
+    bytes
+}
+
+#[test]
+fn a_command_id_the_dialect_does_not_know_is_answered_unsupported_by_number() {
+    use crate::frame::{DropReason, Parsed, parse_frame};
+    let mut c = core(1);
+    let frame = raw_command_long(42_999, 1, 1);
+    assert!(
+        matches!(parse_frame(&frame).1, Parsed::Dropped(DropReason::Decode)),
+        "not decodable"
+    );
+    let mut out = Vec::new();
+    assert!(c.on_undecodable(0, peer(), &frame, &mut out));
+    let [Output::SendRawAck(Dest::Peer { .. }, ack)] = out.as_slice() else {
+        panic!("{out:?}")
+    };
+    assert_eq!(
+        (ack.command, ack.result),
+        (42_999, MavResult::MAV_RESULT_UNSUPPORTED)
+    );
+    // The answer is a valid COMMAND_ACK frame carrying that number (pymavlink reads it so).
+    let bytes = ack.encode(7);
+    let (used, parsed) = parse_frame(&bytes);
+    assert_eq!(used, bytes.len());
+    // Our dialect cannot name 42999 either, so it does not decode here; check the fields.
+    assert!(
+        matches!(parsed, Parsed::Dropped(DropReason::Decode)),
+        "{parsed:?}"
+    );
+    assert_eq!(u16::from_le_bytes([bytes[10], bytes[11]]), 42_999);
+    assert_eq!(bytes[12], MavResult::MAV_RESULT_UNSUPPORTED as u8);
+    assert_eq!(
+        (bytes[4], bytes[5], bytes[6]),
+        (7, 1, 1),
+        "sequence, system, component"
+    );
+    // For another system: not answered.
+    let mut out = Vec::new();
+    assert!(!c.on_undecodable(0, peer(), &raw_command_long(42_999, 5, 1), &mut out));
+    assert!(out.is_empty());
+    // A known command id patched into the frame decodes normally; the raw path is only for
+    // frames that do not decode.
+    assert!(matches!(
+        parse_frame(&raw_command_long(400, 1, 1)).1,
+        Parsed::Frame(_)
+    ));
+}
