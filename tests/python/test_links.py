@@ -118,3 +118,31 @@ def test_tlog_of_a_link_reads_back_with_pymavlink_and_mavlogdump(start_sim):
                          capture_output=True, text=True, timeout=60, env={**os.environ, "MAVLINK20": "1"})
     assert out.returncode == 0, out.stderr
     assert "COMMAND_ACK" in out.stdout and "MAV_CMD_COMPONENT_ARM_DISARM" in out.stdout or "command : 400" in out.stdout
+
+
+def pids_of(log: str) -> list[int]:
+    """The children's PIDs from sil up's start-up lines."""
+    import re
+    m = re.search(r"\(pid (\d+)\), autopilot pid (\d+)", log)
+    assert m, log
+    return [int(m.group(1)), int(m.group(2))]
+
+
+def test_sil_up_stops_both_processes_on_sigint_and_sigterm(start_sim):
+    import signal
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        port = free_udp_port()
+        sim = start_sim([f"udpout:127.0.0.1:{port}"])
+        with Vehicle.connect(f"udpin:127.0.0.1:{port}") as v:
+            v.wait_heartbeat(timeout=20)
+        pids = pids_of(sim.log())
+        os.kill(sim.proc.pid, sig)
+        assert sim.proc.wait(10) == 0, sim.log()
+        for pid in pids:
+            try:
+                os.kill(pid, 0)
+                alive = not Path(f"/proc/{pid}/stat").read_text().split()[2] == "Z"
+            except (ProcessLookupError, FileNotFoundError):
+                alive = False
+            assert not alive, f"{sig!r}: pid {pid} still running"
+        assert "Signal" in (Path(sim.log_dir) / "autopilot.log").read_text(), "the autopilot stopped on its signal"
