@@ -990,7 +990,10 @@ fn raw_command_long(command: u16, target_system: u8, target_component: u8) -> Ve
     bytes[10 + 28..10 + 30].copy_from_slice(&command.to_le_bytes());
     bytes[10 + 30] = target_system;
     bytes[10 + 31] = target_component;
-    let crc = mavlink::calculate_crc(&bytes[1..10 + len], <MavMessage as mavlink::Message>::extra_crc(76));
+    let crc = mavlink::calculate_crc(
+        &bytes[1..10 + len],
+        <MavMessage as mavlink::Message>::extra_crc(76),
+    );
     bytes[10 + len..10 + len + 2].copy_from_slice(&crc.to_le_bytes());
     bytes
 }
