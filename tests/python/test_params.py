@@ -77,7 +77,7 @@ def test_dobc_en_switches_the_law_in_flight(vehicle):
     # The observer still runs as a monitor: the loss is estimated but not compensated.
     assert v.df()[1] < -1.0, v.df()
     # Backstepping's steady error for this loss (dobc::bounds::backstepping_steady_state):
-    # measured 0.19 m after 6 s; the DOBC holds within 0.02 m (test_mission).
+    # measured 0.20..0.23 m from 2 s to 8 s after onset; the DOBC holds within 0.02 m.
     assert sag > 0.1, f"backstepping should sag under the loss, sag {sag:.3f} m"
     m = v.mark()
     assert v.param_set("DOBC_EN", 1.0) == 1.0

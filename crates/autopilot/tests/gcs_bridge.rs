@@ -183,6 +183,10 @@ fn takeoff_hold_fault_detected_law_switch_at_the_next_step_and_land() {
         }
     }
     let delay_s = detected_at.expect("motor 2 reported") - onset_s;
+    eprintln!(
+        "30 % abrupt loss on motor 2 at hover: reported {:.0} ms after onset",
+        delay_s * 1e3
+    );
     assert!(delay_s <= 0.3, "detection delay {delay_s} s");
     assert_eq!(sim.last().motor_fault, [false, true, false, false]);
     assert!(!sim.last().motors_healthy());
