@@ -359,9 +359,8 @@ impl Flight<'_> {
                     Ok(Some(msg)) => {
                         last_rx = Instant::now();
                         if let Some(s) = self.handle(msg)
-                            && (s.time_usec >= latest.time_usec
-                                // reliability (sim_watch.rs): a restarted plant.
-                                || self.pilot.plant_restarted(s.time_usec, latest.time_usec))
+                            // reliability (sim_watch.rs): newer, or from a restarted plant.
+                            && self.pilot.newer_or_restarted(s.time_usec, latest.time_usec)
                         {
                             latest = s;
                         }

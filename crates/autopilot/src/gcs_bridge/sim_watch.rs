@@ -175,9 +175,10 @@ impl FlightComputer {
         self.sim_watch.last_drop_report = Some(now);
     }
 
-    /// A sample at `new_usec` arrived after one at `last_usec` was answered. True when the
-    /// plant restarted (only older samples for [`RESTART_AFTER`]): the flight has been reset
-    /// and the sample must be flown as the first of a new flight.
+    /// A sample at `new_usec` arrived after one at `last_usec` was answered (call it for every
+    /// sample: a newer one ends a run of older ones). True when the plant restarted (only
+    /// older samples for [`RESTART_AFTER`]): the flight has been reset and the sample must be
+    /// flown as the first of a new flight.
     pub fn plant_restarted(&mut self, new_usec: u64, last_usec: u64) -> bool {
         if new_usec >= last_usec {
             self.sim_watch.older_since = None;
@@ -202,6 +203,13 @@ impl FlightComputer {
             &Text::from_str_truncated("plant restarted: new flight"),
         );
         true
+    }
+
+    /// Real time: true when a sample at `new_usec` replaces the latest one at `last_usec`:
+    /// it is newer (or as new), or the plant restarted ([`FlightComputer::plant_restarted`]).
+    /// Call it for every sample, so a newer one ends a run of older ones.
+    pub fn newer_or_restarted(&mut self, new_usec: u64, last_usec: u64) -> bool {
+        self.plant_restarted(new_usec, last_usec) || new_usec >= last_usec
     }
 
     /// Everything a flight builds up, back to start-up (parameters and links kept).
