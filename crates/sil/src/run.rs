@@ -71,6 +71,11 @@ pub struct RunArgs {
     /// is fastest under the default scheduler (docs/performance.md).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(1..=99))]
     pub rt_priority: Option<u8>,
+    /// Start both processes at this niceness (through `nice -n`; negative values need root).
+    /// On a machine loaded by other work, `--nice -10` keeps lockstep fast: the two processes
+    /// wake each other ~25 000 times per simulated second (docs/performance.md).
+    #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = clap::value_parser!(i8).range(-20..=19))]
+    pub nice: Option<i8>,
 }
 
 /// Maps plant-sim's address to the address the autopilot is told to send to (tests put a
@@ -96,6 +101,8 @@ pub struct FlightOptions {
     pub relay: Option<Relay>,
     /// Run both under SCHED_FIFO at this priority (`chrt -f N`).
     pub rt_priority: Option<u8>,
+    /// Run both at this niceness (`nice -n N`).
+    pub nice: Option<i8>,
 }
 
 impl std::fmt::Debug for FlightOptions {
@@ -108,6 +115,7 @@ impl std::fmt::Debug for FlightOptions {
             .field("autopilot_args", &self.autopilot_args)
             .field("relay", &self.relay.is_some())
             .field("rt_priority", &self.rt_priority)
+            .field("nice", &self.nice)
             .finish()
     }
 }
@@ -123,6 +131,7 @@ impl FlightOptions {
             autopilot_args: Vec::new(),
             relay: None,
             rt_priority: None,
+            nice: None,
         }
     }
 }
@@ -286,14 +295,24 @@ pub fn fly(
         ))
     };
 
-    // Under SCHED_FIFO, through chrt (which execs the program: the PID is the program's).
-    let command = |program: &Path| match options.rt_priority {
-        Some(p) => {
-            let mut c = Command::new("chrt");
-            c.args(["-f", &p.to_string()]).arg(program);
-            c
+    // Under SCHED_FIFO through chrt, at a niceness through nice: both exec the program, so
+    // the PID the guard holds is the program's.
+    let command = |program: &Path| {
+        let mut prefix: Vec<String> = Vec::new();
+        if let Some(p) = options.rt_priority {
+            prefix.extend(["chrt".into(), "-f".into(), p.to_string()]);
         }
-        None => Command::new(program),
+        if let Some(n) = options.nice {
+            prefix.extend(["nice".into(), "-n".into(), n.to_string()]);
+        }
+        match prefix.split_first() {
+            Some((first, rest)) => {
+                let mut c = Command::new(first);
+                c.args(rest).arg(program);
+                c
+            }
+            None => Command::new(program),
+        }
     };
     let mut plant_cmd = command(&bins.plant_sim);
     plant_cmd
@@ -631,6 +650,7 @@ pub fn main(args: &RunArgs) -> anyhow::Result<ExitCode> {
         autopilot_args: Vec::new(),
         relay: None,
         rt_priority: args.rt_priority,
+        nice: args.nice,
     };
     run_and_report(
         &scenario,
