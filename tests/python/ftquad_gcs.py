@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import os
+import socket
 import sys
 import threading
 import time
@@ -108,6 +109,7 @@ class Vehicle:
         sends there, ``udpout:HOST:PORT`` to talk to an autopilot's ``udpin`` link)."""
         conn = mavutil.mavlink_connection(url, source_system=source_system, source_component=190)
         conn.mav.robust_parsing = True
+        _enlarge_receive_buffer(conn)
         return cls(conn, **kw)
 
     def close(self) -> None:
@@ -432,6 +434,21 @@ class Vehicle:
                 m = self.wait("PARAM_VALUE", 2.0, lambda m: m.param_index == i, since=mark2)
                 values[i] = (text_of(m.param_id), m.param_value)
         return {name: v for name, v in values.values()}
+
+
+def _enlarge_receive_buffer(conn, size: int = 8 << 20) -> None:
+    """A faster-than-real-time sim sends hundreds of datagrams a second; give the socket room
+    for a second or more of them in case this process is slow to read (best effort: capped by
+    net.core.rmem_max unless allowed to force it)."""
+    sock = getattr(conn, "port", None)
+    if not isinstance(sock, socket.socket):
+        return
+    for opt in (getattr(socket, "SO_RCVBUFFORCE", 33), socket.SO_RCVBUF):
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, opt, size)
+            return
+        except OSError:
+            continue
 
 
 def text_of(field) -> str:

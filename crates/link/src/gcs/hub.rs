@@ -41,6 +41,10 @@ pub const SNAPSHOT_QUEUE: usize = 64;
 pub const EVENT_QUEUE: usize = 256;
 /// Largest UDP datagram read.
 const DATAGRAM_MAX: usize = 65_536;
+/// Frames going out together (the messages due at one snapshot, a parameter list) share
+/// datagrams up to this size, as PX4 does: ten times fewer datagrams for a ground station to
+/// read, so a busy one drops fewer. Below the Ethernet MTU, so a datagram is never fragmented.
+pub const DATAGRAM_OUT_MAX: usize = 1_400;
 
 /// Where the GCS side puts its files and what it starts from.
 #[derive(Debug, Clone)]
@@ -138,6 +142,10 @@ struct LinkIo {
     peers: PeerTable,
     tlog: Option<Tlog>,
     buf: Vec<u8>,
+    /// Frames for every peer of the link, sent as one datagram per [`DATAGRAM_OUT_MAX`].
+    batch_all: Vec<u8>,
+    /// Frames for one peer (answers), likewise.
+    batch_peer: Vec<(SocketAddr, Vec<u8>)>,
     last_dropped: u64,
     last_frames: u64,
 }
@@ -338,6 +346,8 @@ impl Gcs {
                             peers,
                             tlog,
                             buf: Vec::with_capacity(512),
+                            batch_all: Vec::with_capacity(DATAGRAM_OUT_MAX),
+                            batch_peer: Vec::new(),
                             last_dropped: 0,
                             last_frames: 0,
                         });
@@ -598,6 +608,7 @@ impl HubTask {
                 }
             }
         }
+        self.flush();
     }
 
     fn send_raw_ack(&mut self, dest: Dest, ack: &super::core::RawAck) {
@@ -608,17 +619,11 @@ impl HubTask {
             return;
         };
         // Take a sequence number from the link's encoder so the numbering stays gap-free.
-        l.buf.clear();
-        let sequence = l.encoder.next_sequence();
-        let bytes = ack.encode(sequence);
+        let bytes = ack.encode(l.encoder.next_sequence());
         if let Some(t) = &mut l.tlog {
             let _ = t.record(unix_time_us(), &bytes);
         }
-        let c = &self.counters.links[link];
-        match l.socket.try_send_to(&bytes, peer) {
-            Ok(_) => c.frames_out.fetch_add(1, Ordering::Relaxed),
-            Err(_) => c.send_errors.fetch_add(1, Ordering::Relaxed),
-        };
+        Self::queue(l, &self.counters.links[link], Some(peer), &bytes);
     }
 
     fn send(&mut self, dest: Dest, message: &mavlink::dialects::common::MavMessage) {
@@ -638,23 +643,99 @@ impl HubTask {
             if let Some(t) = &mut l.tlog {
                 let _ = t.record(now_us, &l.buf);
             }
-            let c = &self.counters.links[i];
-            let send_to = |to: SocketAddr| match l.socket.try_send_to(&l.buf, to) {
-                Ok(_) => {
-                    c.frames_out.fetch_add(1, Ordering::Relaxed);
+            let frame = std::mem::take(&mut l.buf);
+            Self::queue(l, &self.counters.links[i], single, &frame);
+            l.buf = frame;
+        }
+    }
+
+    /// Adds one frame to the link's outgoing datagram for `to` (`None`: every peer), sending
+    /// the datagram first when the frame would not fit.
+    fn queue(l: &mut LinkIo, c: &LinkCounters, to: Option<SocketAddr>, frame: &[u8]) {
+        match to {
+            None => {
+                if !l.batch_all.is_empty() && l.batch_all.len() + frame.len() > DATAGRAM_OUT_MAX {
+                    Self::send_datagram(l, c, None);
                 }
-                Err(_) => {
-                    c.send_errors.fetch_add(1, Ordering::Relaxed);
-                }
-            };
-            match single {
-                Some(peer) => send_to(peer),
-                None => {
-                    for to in l.peers.targets() {
-                        send_to(to);
-                    }
-                }
+                l.batch_all.extend_from_slice(frame);
             }
+            Some(peer) => {
+                let at = match l.batch_peer.iter().position(|(p, _)| *p == peer) {
+                    Some(at) => at,
+                    None => {
+                        l.batch_peer
+                            .push((peer, Vec::with_capacity(DATAGRAM_OUT_MAX)));
+                        l.batch_peer.len() - 1
+                    }
+                };
+                if !l.batch_peer[at].1.is_empty()
+                    && l.batch_peer[at].1.len() + frame.len() > DATAGRAM_OUT_MAX
+                {
+                    Self::send_datagram(l, c, Some(at));
+                }
+                l.batch_peer[at].1.extend_from_slice(frame);
+            }
+        }
+    }
+
+    /// Sends the link-wide datagram to every peer (`None`) or peer datagram `at`, and empties
+    /// it. Frames are counted per frame and peer.
+    fn send_datagram(l: &mut LinkIo, c: &LinkCounters, at: Option<usize>) {
+        let frames = |bytes: &[u8]| {
+            let mut n = 0u64;
+            let mut k = 0;
+            while k < bytes.len() {
+                let (used, _) = parse_frame(&bytes[k..]);
+                if used == 0 {
+                    break;
+                }
+                k += used;
+                n += 1;
+            }
+            n
+        };
+        let count = |r: std::io::Result<usize>, n: u64| match r {
+            Ok(_) => {
+                c.frames_out.fetch_add(n, Ordering::Relaxed);
+            }
+            Err(_) => {
+                c.send_errors.fetch_add(n, Ordering::Relaxed);
+            }
+        };
+        match at {
+            None => {
+                if l.batch_all.is_empty() {
+                    return;
+                }
+                let n = frames(&l.batch_all);
+                for to in l.peers.targets() {
+                    count(l.socket.try_send_to(&l.batch_all, to), n);
+                }
+                l.batch_all.clear();
+            }
+            Some(at) => {
+                let Some((peer, bytes)) = l.batch_peer.get_mut(at) else {
+                    return;
+                };
+                if bytes.is_empty() {
+                    return;
+                }
+                let n = frames(bytes);
+                count(l.socket.try_send_to(bytes, *peer), n);
+                bytes.clear();
+            }
+        }
+    }
+
+    /// Sends every queued datagram (answers first, then the link-wide telemetry).
+    fn flush(&mut self) {
+        for (i, l) in self.links.iter_mut().enumerate() {
+            let c = &self.counters.links[i];
+            for at in 0..l.batch_peer.len() {
+                Self::send_datagram(l, c, Some(at));
+            }
+            l.batch_peer.clear();
+            Self::send_datagram(l, c, None);
         }
     }
 }
