@@ -9,10 +9,12 @@
 //! - [`procs`]: the binaries, a guard that stops a process by its PID whatever happens.
 //! - [`gcs`]: a small ground station over the autopilot's `udpout:` GCS link.
 //! - [`logs`]: reading the flight and truth logs (CSV).
+//! - [`hostile`]: the message-handling path fed with arbitrary bytes (the fuzz target in
+//!   `fuzz/`, the deterministic proptest in CI, the flood test).
 //! - [`scenarios`]: scenario files the tests fly.
 
 pub mod gcs;
-
+pub mod hostile;
 pub mod logs;
 pub mod procs;
 pub mod scenarios;
