@@ -3,7 +3,7 @@
 
 use crate::Vec4;
 use crate::model::{Model, State};
-use crate::observer::{FaultObserver, MAX_A_DT};
+use crate::observer::{FaultObserver, MAX_A_DT, Terms};
 
 /// Controller and observer gains: the diagonals of K1, K2 (eqs. 25–26) and A (eq. 11).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -128,13 +128,34 @@ pub fn control_law(
     reference: &Reference,
     df_hat: &Vec4,
 ) -> LawOutput {
+    control_law_with(
+        model,
+        gains,
+        state,
+        reference,
+        df_hat,
+        &model.g_inv_diag(&state.xi1),
+        &model.f(&state.xi2),
+    )
+}
+
+/// [`control_law`] with `G⁻¹(ξ1)` and `f(ξ2)` already computed.
+fn control_law_with(
+    model: &Model,
+    gains: &Gains,
+    state: &State,
+    reference: &Reference,
+    df_hat: &Vec4,
+    g_inv: &Vec4,
+    f: &Vec4,
+) -> LawOutput {
     let s1 = state.xi1 - reference.pos;
     let s2 = state.xi2 - reference.vel + gains.k1.component_mul(&s1);
-    let v = -model.f(&state.xi2) + reference.acc
+    let v = -f + reference.acc
         - gains.k1.component_mul(&(s2 - gains.k1.component_mul(&s1)))
         - s1
         - gains.k2.component_mul(&s2);
-    let force_n = -df_hat + model.b_inv() * model.g_inv_diag(&state.xi1).component_mul(&v);
+    let force_n = -df_hat + model.b_inv() * g_inv.component_mul(&v);
     LawOutput { force_n, s1, s2 }
 }
 
@@ -224,12 +245,21 @@ impl Dobc {
             return self.last;
         }
         let a = self.gains.a;
-        let df_hat = self.observer.estimate(&self.model, &a, state);
+        let terms = Terms::new(&self.model, &a, state);
+        let df_hat = self.observer.z_hat() + terms.p;
         let compensation = match self.law {
             Law::Dobc => df_hat,
             Law::Backstepping => Vec4::zeros(),
         };
-        let out = control_law(&self.model, &self.gains, state, reference, &compensation);
+        let out = control_law_with(
+            &self.model,
+            &self.gains,
+            state,
+            reference,
+            &compensation,
+            &terms.g_inv,
+            &terms.f,
+        );
         let (force_n, saturated) = saturate(&out.force_n, self.model.vehicle().force_max_n);
         self.observer
             .advance(&self.model, &a, self.dt_s, state, &force_n);

@@ -60,14 +60,21 @@ impl FaultObserver {
     /// The part of dẑ/dt that does not depend on ẑ, `r(ξ, F)`: `dẑ/dt = −A ẑ + r`.
     /// `force_n` is the force the controller actually commanded to the rotors after limiting.
     pub fn drive(model: &Model, a: &Vec4, state: &State, force_n: &Vec4) -> Vec4 {
-        let p = Self::p(model, a, state);
-        let f_term = model.b_inv()
-            * model
-                .g_inv_diag(&state.xi1)
-                .component_mul(&model.f(&state.xi2));
+        Self::drive_with(model, a, state, &Terms::new(model, a, state), force_n)
+    }
+
+    /// [`FaultObserver::drive`] with the state's shared terms already computed.
+    pub(crate) fn drive_with(
+        model: &Model,
+        a: &Vec4,
+        state: &State,
+        terms: &Terms,
+        force_n: &Vec4,
+    ) -> Vec4 {
+        let f_term = model.b_inv() * terms.g_inv.component_mul(&terms.f);
         -Self::dp_dxi1_xi2(model, a, state)
             - a.component_mul(&f_term)
-            - a.component_mul(&(force_n + p))
+            - a.component_mul(&(force_n + terms.p))
     }
 
     /// dẑ/dt, eq. (12) with (17) substituted: `−A ẑ + r(ξ, F)`.
@@ -93,5 +100,39 @@ impl FaultObserver {
     /// (≈ A dt / 2 · F ≈ 25 mN in the paper scenario). Requires `aᵢ dt ≤` [`MAX_A_DT`].
     pub fn advance(&mut self, model: &Model, a: &Vec4, dt_s: f64, state: &State, force_n: &Vec4) {
         self.z_hat += self.z_dot(model, a, state, force_n) * dt_s;
+    }
+
+    /// [`FaultObserver::advance`] with the state's shared terms already computed.
+    pub(crate) fn advance_with(
+        &mut self,
+        model: &Model,
+        a: &Vec4,
+        dt_s: f64,
+        state: &State,
+        terms: &Terms,
+        force_n: &Vec4,
+    ) {
+        let r = Self::drive_with(model, a, state, terms, force_n);
+        self.z_hat += (r - a.component_mul(&self.z_hat)) * dt_s;
+    }
+}
+
+/// What the observer and the law both need from one sampled state, computed once per step:
+/// `G⁻¹(ξ1)`, `f(ξ2)` and `P(ξ1, ξ2)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Terms {
+    pub(crate) g_inv: Vec4,
+    pub(crate) f: Vec4,
+    pub(crate) p: Vec4,
+}
+
+impl Terms {
+    pub(crate) fn new(model: &Model, a: &Vec4, state: &State) -> Self {
+        let g_inv = model.g_inv_diag(&state.xi1);
+        Self {
+            g_inv,
+            f: model.f(&state.xi2),
+            p: a.component_mul(&(model.b_inv() * g_inv.component_mul(&state.xi2))),
+        }
     }
 }

@@ -522,3 +522,34 @@ fn observer_gain_up_to_one_over_dt_converges_and_beyond_is_refused() {
     assert_eq!(ctl.gains(), &g);
     assert!(!ctl.set_dt(2e-3), "doubling dt would make a dt = 2");
 }
+
+#[test]
+fn dobc_step_equals_the_public_pieces_composed() {
+    // Dobc::step shares G⁻¹, f and P between observer and law for speed; it must compute
+    // exactly what estimate → control_law → saturate → advance compute (to rounding: 1e-12).
+    let model = Model::paper();
+    let g = Gains::paper();
+    let s0 = State::new(
+        Vec4::new(0.1, -0.05, 0.2, 2.0),
+        Vec4::new(0.05, 0.1, -0.02, 0.3),
+    );
+    let mut ctl = Dobc::new(model, g, Law::Dobc, 1e-3, &s0);
+    let mut obs = FaultObserver::new(&model, &g.a, &s0);
+    let mut s = s0;
+    for k in 0..200 {
+        let r = paperish_reference(k as f64 * 1e-3);
+        let st = ctl.step(&s, &r);
+        let df_hat = obs.estimate(&model, &g.a, &s);
+        let out = control_law(&model, &g, &s, &r, &df_hat);
+        let (f, _) = saturate(&out.force_n, model.vehicle().force_max_n);
+        obs.advance(&model, &g.a, 1e-3, &s, &f);
+        assert!((st.df_hat - df_hat).amax() < 1e-12 && (st.force_n - f).amax() < 1e-12);
+        s = rk4(
+            &model,
+            &s,
+            |_| f + Vec4::new(-0.3, 0.0, 0.0, 0.0),
+            k as f64 * 1e-3,
+            1e-3,
+        );
+    }
+}

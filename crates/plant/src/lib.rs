@@ -59,8 +59,69 @@ pub trait Plant {
     /// Non-finite commands are treated as zero force (a dead motor), never propagated; a `dt_s`
     /// that is not finite and positive leaves the plant unchanged.
     fn step(&mut self, dt_s: f64, force_cmd_n: &Vec4);
+    /// The paper's generalised coordinates ξ of the current state,
+    /// `dobc::kinematics::paper_state(&self.truth().state)`; plants that hold ξ directly return
+    /// it without the round trip through a quaternion.
+    fn paper_state(&self) -> dobc::State {
+        dobc::kinematics::paper_state(&self.truth().state)
+    }
     /// The faults applied by this plant; mutable for live injection.
     fn faults_mut(&mut self) -> &mut FaultSchedule;
     /// The faults applied by this plant.
     fn faults(&self) -> &FaultSchedule;
+}
+
+/// Sim time kept as `epoch + n · dt` rather than a running sum, so that after any number of
+/// equal steps the time is exactly the sample time k·dt the controller and the logs use (a sum
+/// drifts by ~1e-11 s over 25 000 steps). A change of step length starts a new epoch.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(crate) struct StepClock {
+    epoch_s: f64,
+    dt_s: f64,
+    steps: u64,
+}
+
+impl StepClock {
+    /// Current time [s].
+    pub(crate) fn time_s(&self) -> f64 {
+        self.epoch_s + self.steps as f64 * self.dt_s
+    }
+
+    /// The time after one more step of `dt_s`, without taking it.
+    pub(crate) fn peek_after(&self, dt_s: f64) -> f64 {
+        if dt_s == self.dt_s {
+            self.epoch_s + (self.steps + 1) as f64 * self.dt_s
+        } else {
+            self.time_s() + dt_s
+        }
+    }
+
+    /// Takes a step of `dt_s`.
+    pub(crate) fn advance(&mut self, dt_s: f64) {
+        if dt_s != self.dt_s {
+            *self = Self {
+                epoch_s: self.time_s(),
+                dt_s,
+                steps: 0,
+            };
+        }
+        self.steps += 1;
+    }
+}
+
+#[cfg(test)]
+mod clock_tests {
+    use super::StepClock;
+
+    #[test]
+    fn sample_times_are_exact_multiples_of_dt() {
+        let mut c = StepClock::default();
+        for _ in 0..25_000 {
+            c.advance(1e-3);
+        }
+        assert_eq!(c.time_s(), 25_000.0 * 1e-3);
+        assert_eq!(c.peek_after(1e-3), 25_001.0 * 1e-3);
+        c.advance(0.5);
+        assert_eq!(c.time_s(), 25.0 + 0.5);
+    }
 }

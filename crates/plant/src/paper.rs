@@ -1,6 +1,6 @@
 //! The paper's model, eq. (1)/(7), exactly: small-angle Newton–Euler in (φ, θ, ψ, h).
 
-use crate::{FaultSchedule, Plant, Truth};
+use crate::{FaultSchedule, Plant, StepClock, Truth};
 use dobc::kinematics::rigid_state;
 use dobc::{Model, State, Vec4};
 use nalgebra::Vector3;
@@ -12,7 +12,7 @@ use nalgebra::Vector3;
 pub struct PaperPlant {
     model: Model,
     state: State,
-    time_s: f64,
+    clock: StepClock,
     faults: FaultSchedule,
     force_cmd_n: Vec4,
     force_applied_n: Vec4,
@@ -25,7 +25,7 @@ impl PaperPlant {
         Self {
             model,
             state: initial,
-            time_s: 0.0,
+            clock: StepClock::default(),
             faults,
             force_cmd_n: hover,
             force_applied_n: hover,
@@ -35,11 +35,6 @@ impl PaperPlant {
     /// The paper state ξ.
     pub fn state(&self) -> &State {
         &self.state
-    }
-
-    fn deriv(&self, t: f64, s: &State, cmd: &Vec4) -> State {
-        let applied = self.faults.apply(t, cmd);
-        self.model.state_dot(s, &applied)
     }
 }
 
@@ -55,19 +50,23 @@ impl Plant for PaperPlant {
         let s = &self.state;
         let thrust = self.force_applied_n.sum();
         Truth {
-            time_s: self.time_s,
+            time_s: self.clock.time_s(),
             state: rigid_state(s, [0.0, 0.0], [0.0, 0.0]),
             // The accelerometer sees thrust / m along −z body (the paper model has no drag).
             specific_force_frd_m_s2: Vector3::new(0.0, 0.0, -thrust / self.model.vehicle().mass_kg),
             force_cmd_n: self.force_cmd_n,
             force_applied_n: self.force_applied_n,
-            delta_f_n: self.faults.delta_f(self.time_s, &self.force_cmd_n),
+            delta_f_n: self.force_applied_n - self.force_cmd_n,
             on_ground: false,
         }
     }
 
     fn time_s(&self) -> f64 {
-        self.time_s
+        self.clock.time_s()
+    }
+
+    fn paper_state(&self) -> State {
+        self.state
     }
 
     fn step(&mut self, dt_s: f64, force_cmd_n: &Vec4) {
@@ -75,19 +74,25 @@ impl Plant for PaperPlant {
             return;
         }
         let cmd = force_cmd_n.map(|f| if f.is_finite() { f } else { 0.0 });
-        let (t, s, h) = (self.time_s, self.state, dt_s);
-        let k1 = self.deriv(t, &s, &cmd);
-        let k2 = self.deriv(t + h / 2.0, &axpy(&s, &k1, h / 2.0), &cmd);
-        let k3 = self.deriv(t + h / 2.0, &axpy(&s, &k2, h / 2.0), &cmd);
-        let k4 = self.deriv(t + h, &axpy(&s, &k3, h), &cmd);
+        let (t, s, h) = (self.clock.time_s(), self.state, dt_s);
+        let t_next = self.clock.peek_after(h);
+        // The faults at the three distinct stage times t, t + h/2, t + h, each evaluated once.
+        let f0 = self.faults.apply(t, &cmd);
+        let f_mid = self.faults.apply(t + h / 2.0, &cmd);
+        let f1 = self.faults.apply(t_next, &cmd);
+        let m = &self.model;
+        let k1 = m.state_dot(&s, &f0);
+        let k2 = m.state_dot(&axpy(&s, &k1, h / 2.0), &f_mid);
+        let k3 = m.state_dot(&axpy(&s, &k2, h / 2.0), &f_mid);
+        let k4 = m.state_dot(&axpy(&s, &k3, h), &f1);
         self.state = State {
             xi1: s.xi1 + (k1.xi1 + 2.0 * k2.xi1 + 2.0 * k3.xi1 + k4.xi1) * (h / 6.0),
             xi2: s.xi2 + (k1.xi2 + 2.0 * k2.xi2 + 2.0 * k3.xi2 + k4.xi2) * (h / 6.0),
         };
-        self.time_s = t + h;
+        self.clock.advance(h);
         self.force_cmd_n = cmd;
         // Applied force at the new sample time with the held command.
-        self.force_applied_n = self.faults.apply(self.time_s, &cmd);
+        self.force_applied_n = f1;
     }
 
     fn faults_mut(&mut self) -> &mut FaultSchedule {

@@ -38,7 +38,7 @@
 //! So a vehicle sits on the ground at zero thrust without drift and lifts off as soon as the
 //! vertical component of thrust exceeds the weight.
 
-use crate::{FaultSchedule, Plant, Truth};
+use crate::{FaultSchedule, Plant, StepClock, Truth};
 use dobc::kinematics::RigidState;
 use dobc::{Mat4, Model, Vec4, Vehicle, VehicleError};
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
@@ -166,7 +166,7 @@ pub struct RigidBody {
     state: RigidState,
     /// Force each rotor produces \[N\] (the lag state; equals the faulted command without lag).
     motor_force_n: Vec4,
-    time_s: f64,
+    clock: StepClock,
     faults: FaultSchedule,
     force_cmd_n: Vec4,
     on_ground: bool,
@@ -221,7 +221,7 @@ impl RigidBody {
             options,
             state,
             motor_force_n: faults.apply(0.0, &hover),
-            time_s: 0.0,
+            clock: StepClock::default(),
             faults,
             force_cmd_n: hover,
             on_ground: false,
@@ -368,18 +368,18 @@ impl RigidBody {
 impl Plant for RigidBody {
     fn truth(&self) -> Truth {
         Truth {
-            time_s: self.time_s,
+            time_s: self.clock.time_s(),
             state: self.state,
             specific_force_frd_m_s2: self.specific_force_frd_m_s2,
             force_cmd_n: self.force_cmd_n,
             force_applied_n: self.motor_force_n,
-            delta_f_n: self.faults.delta_f(self.time_s, &self.force_cmd_n),
+            delta_f_n: self.faults.delta_f(self.clock.time_s(), &self.force_cmd_n),
             on_ground: self.on_ground,
         }
     }
 
     fn time_s(&self) -> f64 {
-        self.time_s
+        self.clock.time_s()
     }
 
     /// Integrates over `[t, t + dt_s]` by RK4 (sub-stepped to resolve the motor lag, see
@@ -391,7 +391,7 @@ impl Plant for RigidBody {
             return;
         }
         let cmd = force_cmd_n.map(|f| if f.is_finite() { f } else { 0.0 });
-        let t0 = self.time_s;
+        let t0 = self.clock.time_s();
         let tau = self.options.motor_time_constant_s;
         let (lag, substeps) = if self.lagged() {
             let n = (2.0 * dt_s / tau).ceil();
@@ -430,7 +430,7 @@ impl Plant for RigidBody {
         for k in 0..substeps {
             x = self.rk4(t0 + k as f64 * h, &x, h, &cmd, held, lag);
         }
-        let t1 = t0 + dt_s;
+        let t1 = self.clock.peek_after(dt_s);
         let motor = if lag.is_some() {
             x.motor
         } else {
@@ -447,7 +447,7 @@ impl Plant for RigidBody {
             next.position_ned_m.z = 0.0;
             next.velocity_ned_m_s.z = next.velocity_ned_m_s.z.min(0.0);
         }
-        self.time_s = t1;
+        self.clock.advance(dt_s);
         self.force_cmd_n = cmd;
         if next.is_finite() && motor.iter().all(|f| f.is_finite()) {
             self.state = next;

@@ -97,6 +97,15 @@ pub struct SensorNoise {
 }
 
 impl SensorNoise {
+    /// True when the state estimate ([`Sensors::observe_state`]) is corrupted at all; when
+    /// false it returns its input unchanged.
+    pub fn has_state_noise(&self) -> bool {
+        self.attitude_std_rad != 0.0
+            || self.rate_std_rad_s != 0.0
+            || self.altitude_std_m != 0.0
+            || self.climb_rate_std_m_s != 0.0
+    }
+
     /// Checks that every standard deviation is finite and ≥ 0.
     pub fn validate(&self) -> Result<(), SensorNoiseError> {
         let all = [

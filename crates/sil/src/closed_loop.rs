@@ -55,9 +55,7 @@ impl ClosedLoop {
         law: Law,
         dt_s: f64,
     ) -> Self {
-        let truth = plant.truth();
-        let true_state = paper_state(&truth.state);
-        let seen_state = paper_state(&sensors.observe_state(&truth.state));
+        let (true_state, seen_state) = observe(plant.as_ref(), &mut sensors);
         let controller = Dobc::new(model, gains, law, dt_s, &seen_state);
         Self {
             plant,
@@ -114,9 +112,7 @@ impl ClosedLoop {
         let force_n = self.controller.last().force_n;
         self.plant.step(self.dt_s, &force_n);
         self.k += 1;
-        let truth = self.plant.truth();
-        self.true_state = paper_state(&truth.state);
-        self.seen_state = paper_state(&self.sensors.observe_state(&truth.state));
+        (self.true_state, self.seen_state) = observe(self.plant.as_ref(), &mut self.sensors);
     }
 
     /// The plant.
@@ -127,6 +123,22 @@ impl ClosedLoop {
     /// The controller.
     pub fn controller(&self) -> &Dobc {
         &self.controller
+    }
+}
+
+/// The true paper state and the one the controller sees. Without state noise they are the same
+/// and come straight from [`Plant::paper_state`] (no quaternion round trip for the paper plant,
+/// which is most of the cost of a step; the round trip changes ξ by ~1e-16).
+fn observe(plant: &dyn Plant, sensors: &mut Sensors) -> (State, State) {
+    if sensors.noise().has_state_noise() {
+        let truth = plant.truth();
+        (
+            paper_state(&truth.state),
+            paper_state(&sensors.observe_state(&truth.state)),
+        )
+    } else {
+        let s = plant.paper_state();
+        (s, s)
     }
 }
 
