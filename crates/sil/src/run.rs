@@ -374,6 +374,19 @@ pub fn fly(
         .arg("--summary")
         .arg(&autopilot_json)
         .args(&options.autopilot_args)
+        // A scenario flight needs no ground station: no telemetry to PX4's well-known ports
+        // (unless the caller asked for GCS links).
+        .args(
+            if options
+                .autopilot_args
+                .iter()
+                .any(|a| a.starts_with("--gcs"))
+            {
+                &[][..]
+            } else {
+                &["--gcs", "none"][..]
+            },
+        )
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(stderr_file(&autopilot_log)?);
