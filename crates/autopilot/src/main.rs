@@ -86,6 +86,11 @@ struct Args {
     /// position of the first sample, h = 0 there).
     #[arg(long, value_name = "LAT,LON,ALT")]
     origin: Option<String>,
+    /// MAVLink 2 signing on every GCS link: the 32-byte key as 64 hex digits in FILE. Every
+    /// frame sent is signed; unsigned, badly signed and replayed frames are refused and
+    /// counted (docs/reliability.md).
+    #[arg(long, value_name = "FILE")]
+    signing_key: Option<PathBuf>,
 }
 
 /// The GCS links of `--gcs`: PX4's pair when none is given, nothing for `none`.
@@ -178,6 +183,11 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         }),
         tlog_dir: args.log_dir.clone(),
         home: None,
+        signing_key: args
+            .signing_key
+            .as_deref()
+            .map(link::gcs::SigningKey::load)
+            .transpose()?,
     };
     if let Some(dir) = &args.log_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;

@@ -71,6 +71,8 @@ pub struct Options {
     pub tlog_dir: Option<std::path::PathBuf>,
     /// Home (local NED origin) for the ground stations; `None`: `origin`, else PX4 SITL's.
     pub home: Option<GeoOrigin>,
+    /// MAVLink 2 signing of every GCS link (`--signing-key`); `None`: unsigned.
+    pub signing_key: Option<link::gcs::SigningKey>,
 }
 
 /// Why the run ended.
@@ -413,6 +415,7 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
             params_path: options.params_path.clone(),
             tlog_dir: options.tlog_dir.clone(),
             peer_timeout: link::gcs::hub::DEFAULT_PEER_TIMEOUT,
+            signing: options.signing_key.clone(), // reliability: --signing-key
         })
         .context("opening the GCS links")?;
         (Some(gcs), Some(port))
@@ -482,6 +485,7 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
     });
     s.gcs_dropped = flight.pilot.gcs_dropped();
     if let Some(gcs) = flight.gcs.take() {
+        eprintln!("autopilot: {}", link::gcs::summary_line(gcs.counters())); // reliability
         gcs.stop();
     }
     flight.summary.cpu_s = rt::cpu_time_s();

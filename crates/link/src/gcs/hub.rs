@@ -63,6 +63,8 @@ pub struct GcsConfig {
     pub tlog_dir: Option<PathBuf>,
     /// A `udpin` peer silent this long (wall clock) stops getting telemetry.
     pub peer_timeout: Duration,
+    /// MAVLink 2 signing on every link (`signing.rs`); `None`: unsigned links.
+    pub signing: Option<super::signing::SigningKey>,
 }
 
 impl GcsConfig {
@@ -103,6 +105,13 @@ pub struct LinkCounters {
     pub send_errors: AtomicU64,
     /// Peers currently in the table (`udpin`), or 1 for `udpout`.
     pub peers: AtomicU64,
+    // reliability: signing.rs
+    /// Signed link: frames without a signature (refused).
+    pub unsigned: AtomicU64,
+    /// Signed link: frames whose signature is not ours (refused).
+    pub bad_signature: AtomicU64,
+    /// Signed link: frames with an old or repeated timestamp (refused).
+    pub replayed: AtomicU64,
 }
 
 impl LinkCounters {
@@ -112,6 +121,9 @@ impl LinkCounters {
             + self.decode_errors.load(Ordering::Relaxed)
             + self.unsupported_flags.load(Ordering::Relaxed)
             + self.truncated.load(Ordering::Relaxed)
+            + self.unsigned.load(Ordering::Relaxed) // reliability: signing.rs
+            + self.bad_signature.load(Ordering::Relaxed)
+            + self.replayed.load(Ordering::Relaxed)
     }
 }
 
@@ -148,6 +160,7 @@ struct LinkIo {
     batch_peer: Vec<(SocketAddr, Vec<u8>)>,
     last_dropped: u64,
     last_frames: u64,
+    signing: Option<super::signing::LinkSigning>, // reliability: signing.rs
 }
 
 /// The peers of a link and when each was last heard (wall clock).
@@ -322,6 +335,7 @@ impl Gcs {
         let peer_timeout = config.peer_timeout;
         let links_cfg = config.links.clone();
         let params_path = config.params_path.clone();
+        let signing_key = config.signing.clone(); // reliability: signing.rs
         let thread_shared = shared.clone();
         let thread_counters = counters.clone();
         let thread = std::thread::Builder::new()
@@ -329,8 +343,11 @@ impl Gcs {
             .spawn(move || {
                 runtime.block_on(async move {
                     let mut links = Vec::new();
-                    for ((endpoint, s), tlog) in
-                        links_cfg.into_iter().zip(std_sockets).zip(tlog_files)
+                    for (link_id, ((endpoint, s), tlog)) in links_cfg
+                        .into_iter()
+                        .zip(std_sockets)
+                        .zip(tlog_files)
+                        .enumerate()
                     {
                         let socket = match tokio::net::UdpSocket::from_std(s) {
                             Ok(s) => Arc::new(s),
@@ -350,6 +367,10 @@ impl Gcs {
                             batch_peer: Vec::new(),
                             last_dropped: 0,
                             last_frames: 0,
+                            // reliability: signing.rs (link id = the link's index)
+                            signing: signing_key
+                                .clone()
+                                .map(|k| super::signing::LinkSigning::new(k, link_id as u8)),
                         });
                     }
                     let hub = HubTask {
@@ -359,6 +380,7 @@ impl Gcs {
                         shared: thread_shared,
                         counters: thread_counters,
                         params_path,
+                        report: super::report::DropReport::default(),
                     };
                     hub.run(snap_rx, ev_rx, stop_rx).await;
                 });
@@ -430,6 +452,7 @@ struct HubTask {
     shared: Arc<Shared>,
     counters: Arc<GcsCounters>,
     params_path: Option<PathBuf>,
+    report: super::report::DropReport, // reliability: report.rs
 }
 
 impl HubTask {
@@ -488,6 +511,8 @@ impl HubTask {
 
     fn second(&mut self, out: &mut Vec<Output>) {
         out.push(Output::Send(Dest::All, self.core.heartbeat()));
+        let boot_ms = (self.core.latest().time_us / 1000).min(u64::from(u32::MAX)) as u32;
+        self.report.second(&self.counters, boot_ms, out); // reliability: report.rs
         let now = Instant::now();
         for (i, l) in self.links.iter_mut().enumerate() {
             l.peers.expire(now);
@@ -522,6 +547,9 @@ impl HubTask {
         while at < bytes.len() {
             let (used, parsed) = parse_frame(&bytes[at..]);
             match parsed {
+                // reliability (signing.rs): on a signed link, refused before the protocol.
+                Parsed::Frame(_) | Parsed::Dropped(DropReason::Decode)
+                    if !signature_ok(&mut self.links[i].signing, c, &bytes[at..at + used]) => {}
                 Parsed::Frame(frame) => {
                     c.frames_in.fetch_add(1, Ordering::Relaxed);
                     let l = &mut self.links[i];
@@ -619,7 +647,10 @@ impl HubTask {
             return;
         };
         // Take a sequence number from the link's encoder so the numbering stays gap-free.
-        let bytes = ack.encode(l.encoder.next_sequence());
+        let mut bytes = ack.encode(l.encoder.next_sequence());
+        if let Some(s) = &mut l.signing {
+            s.sign(&mut bytes); // reliability: signing.rs
+        }
         if let Some(t) = &mut l.tlog {
             let _ = t.record(unix_time_us(), &bytes);
         }
@@ -640,6 +671,9 @@ impl HubTask {
             }
             l.buf.clear();
             l.encoder.encode(message, &mut l.buf);
+            if let Some(s) = &mut l.signing {
+                s.sign(&mut l.buf); // reliability: signing.rs
+            }
             if let Some(t) = &mut l.tlog {
                 let _ = t.record(now_us, &l.buf);
             }
@@ -738,6 +772,25 @@ impl HubTask {
             Self::send_datagram(l, c, None);
         }
     }
+}
+
+/// reliability (signing.rs): true when `frame` may go on to the protocol — the link is not
+/// signed, or the frame carries a valid, fresh signature; otherwise counted by reason.
+fn signature_ok(
+    signing: &mut Option<super::signing::LinkSigning>,
+    c: &LinkCounters,
+    frame: &[u8],
+) -> bool {
+    use super::signing::Verdict;
+    let Some(s) = signing else { return true };
+    let counter = match s.verify(frame) {
+        Verdict::Accept => return true,
+        Verdict::Unsigned => &c.unsigned,
+        Verdict::BadSignature => &c.bad_signature,
+        Verdict::Replay => &c.replayed,
+    };
+    counter.fetch_add(1, Ordering::Relaxed);
+    false
 }
 
 #[cfg(test)]

@@ -33,6 +33,8 @@ pub mod hub;
 pub mod mode;
 pub mod persist;
 pub mod port;
+pub mod report; // reliability: dropped-input reports
+pub mod signing; // reliability: MAVLink 2 signing
 pub mod streams;
 pub mod types;
 
@@ -51,6 +53,8 @@ pub use mode::{
 };
 pub use persist::{ParamFileError, load_params, write_atomically};
 pub use port::{ControlPort, Loopback};
+pub use report::{InputTotals, summary_line};
+pub use signing::{SigningKey, SigningKeyError};
 pub use streams::{STREAMS, Stream, StreamDef};
 pub use types::{
     Event, LandedState, Origin, Request, Setpoint, Severity, Snapshot, SystemState, Ticket,

@@ -840,6 +840,7 @@ mod loopback {
             params_path: Some(params_path.clone()),
             tlog_dir: Some(dir.path().to_path_buf()),
             peer_timeout: Duration::from_secs(30),
+            signing: None,
         })
         .unwrap();
         let addr = gcs.local_addrs()[0];
