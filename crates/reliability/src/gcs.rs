@@ -4,7 +4,8 @@
 
 use link::frame::{Encoder, Parsed, parse_frame};
 use link::mavlink::dialects::common::{
-    COMMAND_LONG_DATA, MavCmd, MavMessage, MavParamType, MavResult, PARAM_SET_DATA,
+    COMMAND_LONG_DATA, MavCmd, MavMessage, MavParamType, MavResult, PARAM_REQUEST_LIST_DATA,
+    PARAM_SET_DATA,
 };
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
@@ -126,6 +127,21 @@ impl GroundStation {
         let _ = self.socket.send_to(bytes, to);
     }
 
+    /// A ground station's `HEARTBEAT` (keeps the GCS link alive for the autopilot).
+    pub fn send_heartbeat(&mut self) {
+        use link::mavlink::dialects::common::{
+            HEARTBEAT_DATA, MavAutopilot, MavModeFlag, MavState, MavType,
+        };
+        self.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_GCS,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            base_mode: MavModeFlag::empty(),
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        }));
+    }
+
     /// A `COMMAND_LONG` to system 1, component 1.
     pub fn command(&mut self, command: MavCmd, params: [f32; 7]) {
         self.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
@@ -170,6 +186,42 @@ impl GroundStation {
             param_id: name.into(),
             param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
         }));
+    }
+
+    /// Every parameter (`PARAM_REQUEST_LIST`), as name → value; `None` if the list did not
+    /// complete within `timeout`.
+    pub fn param_list(
+        &mut self,
+        timeout: Duration,
+    ) -> Option<std::collections::BTreeMap<String, f32>> {
+        self.send(&MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+        }));
+        let mut got = std::collections::BTreeMap::new();
+        let mut count = None;
+        let end = Instant::now() + timeout;
+        let mut seen = self.received.len();
+        while Instant::now() < end {
+            self.pump();
+            for r in &self.received[seen..] {
+                if let MavMessage::PARAM_VALUE(p) = &r.message {
+                    count = Some(usize::from(p.param_count));
+                    let name = p
+                        .param_id
+                        .to_str()
+                        .unwrap_or("")
+                        .trim_end_matches('\0')
+                        .to_string();
+                    got.insert(name, p.param_value);
+                }
+            }
+            seen = self.received.len();
+            if count.is_some_and(|n| got.len() >= n) {
+                return Some(got);
+            }
+        }
+        None
     }
 
     /// The texts of every `STATUSTEXT` received so far, with arrival times.
