@@ -66,6 +66,10 @@ pub struct UpArgs {
     /// Directory holding plant-sim and autopilot (default: $FTQUAD_BIN_DIR, else next to sil).
     #[arg(long, value_name = "DIR")]
     pub bin_dir: Option<PathBuf>,
+    /// MAVLink 2 signing on the GCS links, passed to the autopilot: the 32-byte key as 64 hex
+    /// digits in FILE (docs/reliability.md).
+    #[arg(long, value_name = "FILE")]
+    pub signing_key: Option<PathBuf>,
 }
 
 fn stderr_to(path: &Path) -> anyhow::Result<Stdio> {
@@ -198,6 +202,9 @@ pub fn main(args: &UpArgs) -> anyhow::Result<ExitCode> {
     }
     for g in &args.gcs {
         autopilot_cmd.args(["--gcs", g]);
+    }
+    if let Some(key) = &args.signing_key {
+        autopilot_cmd.arg("--signing-key").arg(key); // reliability: signing
     }
     if args.logs {
         autopilot_cmd
