@@ -110,13 +110,14 @@ def test_fly_arm_takeoff_offboard_params_failure_land(system):
         action.takeoff()
 
     # The failure plugin sends MAV_CMD_INJECT_FAILURE with unit, type and instance, and NaN
-    # in param4/param5: OFF (a total loss) and OK (clear) work; SLOW is denied, because its
-    # size (param4, the fraction lost) cannot be given through MAVSDK (use pymavlink:
-    # ftquad_gcs.Vehicle.inject_failure); other types and units are unsupported.
+    # in param4/param5: OFF (a total loss), SLOW (NaN size: the default 50 % loss, abrupt)
+    # and OK (clear) work; for another size use pymavlink (ftquad_gcs.Vehicle.inject_failure);
+    # other types and units are unsupported.
     failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, 2)
     failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OK, 2)
-    for unit, kind, result in ((FailureUnit.SYSTEM_MOTOR, FailureType.SLOW, "DENIED"),
-                               (FailureUnit.SYSTEM_MOTOR, FailureType.STUCK, "UNSUPPORTED"),
+    failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.SLOW, 2)
+    failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OK, 2)
+    for unit, kind, result in ((FailureUnit.SYSTEM_MOTOR, FailureType.STUCK, "UNSUPPORTED"),
                                (FailureUnit.SENSOR_GPS, FailureType.OFF, "UNSUPPORTED")):
         with pytest.raises(FailureError) as e:
             failure.inject(unit, kind, 2)

@@ -262,7 +262,7 @@ impl Dobc {
         );
         let (force_n, saturated) = saturate(&out.force_n, self.model.vehicle().force_max_n);
         self.observer
-            .advance(&self.model, &a, self.dt_s, state, &force_n);
+            .advance_with(&self.model, &a, self.dt_s, state, &terms, &force_n);
         self.last = StepStatus {
             df_hat,
             s1: out.s1,

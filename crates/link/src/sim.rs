@@ -492,10 +492,15 @@ pub enum FailureCommand {
     },
 }
 
+/// Fraction of the commanded force lost by a `FAILURE_TYPE_SLOW` injection that leaves
+/// param4 at NaN (MAVLink's "default" marker; MAVSDK's failure plugin always does).
+pub const DEFAULT_SLOW_FRACTION: f64 = 0.5;
+
 impl FailureCommand {
     /// Decodes a `COMMAND_LONG` (`command` must be `MAV_CMD_INJECT_FAILURE`): param1 unit
     /// (101 motors), param2 type (0 OK, 1 OFF, 5 or 3 SLOW), param3 motor (1..4, 0 all),
-    /// param4 fraction lost for SLOW (0..1), param5 ramp time [s] (≥ 0; NaN = 0).
+    /// param4 fraction lost for SLOW (0..1; NaN = [`DEFAULT_SLOW_FRACTION`]), param5 ramp time
+    /// [s] (≥ 0; NaN = 0).
     pub fn from_command_long(d: &COMMAND_LONG_DATA) -> Result<Self, CommandError> {
         if d.command != MavCmd::MAV_CMD_INJECT_FAILURE {
             return Err(CommandError::Unsupported(format!(
@@ -547,7 +552,13 @@ impl FailureCommand {
                 ramp_s,
             }),
             FAILURE_TYPE_SLOW | FAILURE_TYPE_SLOW_INTERFACE_MD => {
-                let fraction = f64::from(d.param4);
+                // MAVLink's convention: NaN in an unused parameter means "use the default".
+                // MAVSDK's failure plugin cannot send a size and sends NaN.
+                let fraction = if d.param4.is_nan() {
+                    DEFAULT_SLOW_FRACTION
+                } else {
+                    f64::from(d.param4)
+                };
                 if !(fraction.is_finite() && (0.0..=1.0).contains(&fraction)) {
                     return Err(CommandError::Denied(format!(
                         "param4 (fraction of force lost) = {fraction}: expected 0..1"
@@ -1161,6 +1172,18 @@ mod tests {
             FailureCommand::Inject {
                 motors: Motors::All,
                 kind: FaultKind::Total,
+                ramp_s: 0.0
+            }
+        );
+
+        // MAVSDK's failure plugin: SLOW with NaN size and ramp → the default fraction, abrupt.
+        assert_eq!(
+            FailureCommand::from_command_long(&inject(5.0, 2.0, f32::NAN, f32::NAN)).unwrap(),
+            FailureCommand::Inject {
+                motors: Motors::One(1),
+                kind: FaultKind::Partial {
+                    fraction: DEFAULT_SLOW_FRACTION
+                },
                 ramp_s: 0.0
             }
         );
