@@ -3,6 +3,7 @@
 //! arrival time, and sends commands and raw bytes back.
 
 use link::frame::{Encoder, Parsed, parse_frame};
+use link::gcs::signing::{LinkSigning, Verdict};
 use link::mavlink::dialects::common::{
     COMMAND_LONG_DATA, MavCmd, MavMessage, MavParamType, MavResult, PARAM_REQUEST_LIST_DATA,
     PARAM_SET_DATA,
@@ -36,6 +37,15 @@ pub struct GroundStation {
     /// Everything received, in order.
     pub received: Vec<Received>,
     buf: Vec<u8>,
+    /// Signs what is sent (MAVLink 2 signing), when set.
+    pub signing: Option<LinkSigning>,
+    /// Checks the signature of every frame received, when set; verdicts counted in
+    /// [`GroundStation::incoming`].
+    pub verifier: Option<LinkSigning>,
+    /// Verdicts on the frames received (with a verifier).
+    pub incoming: std::collections::HashMap<Verdict, u64>,
+    /// The last datagram sent (for replays).
+    pub last_sent: Vec<u8>,
 }
 
 impl GroundStation {
@@ -51,6 +61,10 @@ impl GroundStation {
             vehicle: None,
             received: Vec::new(),
             buf: vec![0; 65_536],
+            signing: None,
+            verifier: None,
+            incoming: std::collections::HashMap::new(),
+            last_sent: Vec::new(),
         }
     }
 
@@ -70,6 +84,12 @@ impl GroundStation {
                 let (used, parsed) = parse_frame(&self.buf[i..len]);
                 match parsed {
                     Parsed::Frame(f) => {
+                        if let Some(v) = &mut self.verifier {
+                            *self
+                                .incoming
+                                .entry(v.verify(&self.buf[i..i + used]))
+                                .or_default() += 1;
+                        }
                         self.received.push(Received {
                             at,
                             system_id: f.header.system_id,
@@ -118,13 +138,17 @@ impl GroundStation {
     pub fn send(&mut self, message: &MavMessage) {
         let mut out = Vec::new();
         self.encoder.encode(message, &mut out);
+        if let Some(s) = &mut self.signing {
+            s.sign(&mut out);
+        }
         self.send_raw(&out);
     }
 
     /// Sends raw bytes (one datagram) to the vehicle.
-    pub fn send_raw(&self, bytes: &[u8]) {
+    pub fn send_raw(&mut self, bytes: &[u8]) {
         let to = self.vehicle.expect("vehicle address not known yet");
         let _ = self.socket.send_to(bytes, to);
+        self.last_sent = bytes.to_vec();
     }
 
     /// A ground station's `HEARTBEAT` (keeps the GCS link alive for the autopilot).

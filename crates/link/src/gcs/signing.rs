@@ -117,7 +117,7 @@ impl SigningKey {
 }
 
 /// What [`LinkSigning::verify`] found.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Verdict {
     /// Signed with our key, newer than the stream's last frame: accept.
     Accept,
