@@ -251,7 +251,8 @@ pub struct Flight {
     pub autopilot_summary: serde_json::Value,
 }
 
-fn tail(path: &Path, lines: usize) -> String {
+/// The last `lines` lines of a log file (empty if it cannot be read), for error messages.
+pub(crate) fn tail(path: &Path, lines: usize) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_default();
     let all: Vec<&str> = text.lines().collect();
     all[all.len().saturating_sub(lines)..].join("\n")
@@ -331,33 +332,8 @@ pub fn fly(
         plant_cmd.args(["--speed", &options.speed.to_string()]);
     }
     let started = Instant::now();
-    let mut plant = ChildGuard::new(
-        plant_cmd
-            .spawn()
-            .with_context(|| format!("starting {}", bins.plant_sim.display()))?,
-        "plant-sim",
-    );
-    let stdout = plant
-        .child_mut()
-        .and_then(|c| c.stdout.take())
-        .context("plant-sim stdout")?;
-    let (tx, rx) = std::sync::mpsc::channel::<String>();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if let Some(addr) = line.strip_prefix("plant-sim: listening on ") {
-                let _ = tx.send(addr.trim().to_string());
-            }
-        }
-    });
-    let addr = rx.recv_timeout(Duration::from_secs(20)).with_context(|| {
-        format!(
-            "plant-sim did not report its address within 20 s; its log:\n{}",
-            tail(&plant_log, 20)
-        )
-    })?;
-    let mut addr: std::net::SocketAddr = addr
-        .parse()
-        .with_context(|| format!("plant-sim reported `{addr}`"))?;
+    let (mut plant, addr) = start_plant_sim(&mut plant_cmd, &bins.plant_sim, &plant_log)?;
+    let mut addr = addr;
     if let Some(relay) = &options.relay {
         addr = relay(addr)?;
     }
@@ -672,4 +648,45 @@ pub fn main(args: &RunArgs) -> anyhow::Result<ExitCode> {
         &options,
         args.bench,
     )
+}
+
+/// Starts `plant-sim` (its command already set up with `--sim udpin:…:0` and stdout piped) and
+/// waits up to 20 s for the line `plant-sim: listening on ADDR` that says which free port it
+/// bound. The child is guarded: it is killed by PID if anything after this fails.
+pub(crate) fn start_plant_sim(
+    plant_cmd: &mut Command,
+    program: &Path,
+    plant_log: &Path,
+) -> anyhow::Result<(ChildGuard, std::net::SocketAddr)> {
+    let mut plant = ChildGuard::new(
+        plant_cmd.spawn().with_context(|| {
+            format!(
+                "starting {} (set {BIN_DIR_ENV} or --bin-dir)",
+                program.display()
+            )
+        })?,
+        "plant-sim",
+    );
+    let stdout = plant
+        .child_mut()
+        .and_then(|c| c.stdout.take())
+        .context("plant-sim stdout")?;
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if let Some(addr) = line.strip_prefix("plant-sim: listening on ") {
+                let _ = tx.send(addr.trim().to_string());
+            }
+        }
+    });
+    let addr = rx.recv_timeout(Duration::from_secs(20)).with_context(|| {
+        format!(
+            "plant-sim did not report its address within 20 s; its log:\n{}",
+            tail(plant_log, 20)
+        )
+    })?;
+    let addr = addr
+        .parse()
+        .with_context(|| format!("plant-sim reported `{addr}`"))?;
+    Ok((plant, addr))
 }

@@ -13,10 +13,9 @@
 //! `--params`), `plant-sim.log` and `autopilot.log`, and with `--logs` the per-step
 //! `flight.csv` and `truth.csv`.
 
-use crate::run::{BIN_DIR_ENV, Binaries, ChildGuard};
+use crate::run::{Binaries, ChildGuard, tail};
 use anyhow::{Context, bail};
 use scenario::Scenario;
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
@@ -76,12 +75,6 @@ fn stderr_to(path: &Path) -> anyhow::Result<Stdio> {
     Ok(Stdio::from(
         std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
     ))
-}
-
-fn tail(path: &Path, lines: usize) -> String {
-    let text = std::fs::read_to_string(path).unwrap_or_default();
-    let all: Vec<&str> = text.lines().collect();
-    all[all.len().saturating_sub(lines)..].join("\n")
 }
 
 /// Sends SIGINT to `pid` (as Ctrl-C would), so the process flushes its logs and exits.
@@ -156,33 +149,8 @@ pub fn main(args: &UpArgs) -> anyhow::Result<ExitCode> {
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(stderr_to(&plant_log)?);
-    let mut plant = ChildGuard::new(
-        plant_cmd.spawn().with_context(|| {
-            format!(
-                "starting {} (set {BIN_DIR_ENV} or --bin-dir)",
-                bins.plant_sim.display()
-            )
-        })?,
-        "plant-sim",
-    );
-    let stdout = plant
-        .child_mut()
-        .and_then(|c| c.stdout.take())
-        .context("plant-sim stdout")?;
-    let (tx, rx) = std::sync::mpsc::channel::<String>();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if let Some(addr) = line.strip_prefix("plant-sim: listening on ") {
-                let _ = tx.send(addr.trim().to_string());
-            }
-        }
-    });
-    let addr = rx.recv_timeout(Duration::from_secs(20)).with_context(|| {
-        format!(
-            "plant-sim did not report its address within 20 s; its log:\n{}",
-            tail(&plant_log, 20)
-        )
-    })?;
+    let (mut plant, addr) =
+        crate::run::start_plant_sim(&mut plant_cmd, &bins.plant_sim, &plant_log)?;
 
     let mut autopilot_cmd = Command::new(&bins.autopilot);
     autopilot_cmd
