@@ -434,18 +434,21 @@ impl FlightComputer {
     /// streaming at 20 Hz wall sends only 20 / speed setpoints per autopilot second, and
     /// `fcs`'s `COM_OF_LOSS_T` (autopilot clock) would trip although the stream is alive.
     /// So while the last setpoint is younger than `COM_OF_LOSS_T` of wall time, it is
-    /// re-applied once half of `COM_OF_LOSS_T` of autopilot time has passed. The stream is
-    /// lost when it is silent for `COM_OF_LOSS_T` on both clocks.
+    /// re-applied every twentieth of `COM_OF_LOSS_T` of autopilot time, stamped with its wall
+    /// age (reliability, issue 5: stamped "now", the fallback came up to 2 × `COM_OF_LOSS_T`
+    /// after the last setpoint; stamped with its age it comes `COM_OF_LOSS_T` of wall time
+    /// after it, within a twentieth, whatever the sim speed).
     fn keep_offboard_stream_alive(&mut self, t_s: f64) {
         let Some((sp, wall, sim_t)) = self.last_setpoint else {
             return;
         };
         let Some(fc) = self.fc.as_mut() else { return };
         let loss_s = self.params.f64(Param::COM_OF_LOSS_T);
+        let wall_age_s = wall.elapsed().as_secs_f64();
         if fc.mode() == FlightMode::Offboard
-            && t_s - sim_t >= 0.5 * loss_s
-            && wall.elapsed().as_secs_f64() <= loss_s
-            && fc.setpoint(&sp, t_s, &self.params).is_ok()
+            && t_s - sim_t >= 0.05 * loss_s
+            && wall_age_s <= loss_s
+            && fc.setpoint(&sp, t_s - wall_age_s, &self.params).is_ok()
         {
             self.last_setpoint = Some((sp, wall, t_s));
         }
