@@ -136,3 +136,18 @@ fn sim_link_garbage_and_wild_values_are_refused_or_survived_by_the_control_step(
         "{c:?}"
     );
 }
+
+#[test]
+fn the_fuzz_corpus_replays_without_a_failure() {
+    // fuzz/corpus/hostile: the seeds (and whatever a local `cargo fuzz run` added).
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/corpus/hostile");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).expect("fuzz/corpus/hostile") {
+        let p = e.unwrap().path();
+        if p.is_file() {
+            fuzz_one(&std::fs::read(&p).unwrap());
+            n += 1;
+        }
+    }
+    assert!(n >= 64, "{n} corpus files in {}", dir.display());
+}
