@@ -142,12 +142,7 @@ fn clock_around(gcs: &GroundStation, at: Instant) -> (Option<u32>, Option<u32>) 
         MavMessage::ATTITUDE(a) => Some(a.time_boot_ms),
         _ => None,
     };
-    let before = gcs
-        .received
-        .iter()
-        .filter(|r| r.at <= at)
-        .filter_map(t)
-        .last();
+    let before = gcs.received.iter().rev().filter(|r| r.at <= at).find_map(t);
     let after = gcs.received.iter().filter(|r| r.at >= at).find_map(t);
     (before, after)
 }
