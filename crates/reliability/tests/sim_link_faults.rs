@@ -469,7 +469,7 @@ fn paper_autopilot_args(plant: SocketAddr, flight: &Path) -> Vec<String> {
 fn a_killed_autopilot_restarted_mid_flight_resumes_the_lockstep_run_at_the_plant_time() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let duration_s = 10.0;
+    let duration_s = 12.0;
     let (_, clean_truth, _, _) = lockstep_paper(d, "clean", duration_s, None);
     let clean = Log::parse(std::str::from_utf8(&clean_truth).unwrap());
     let truth = d.join("truth.csv");
@@ -514,13 +514,13 @@ fn a_killed_autopilot_restarted_mid_flight_resumes_the_lockstep_run_at_the_plant
     let t = Log::read(&truth);
     let times = t.times_usec();
     assert_eq!(first_not_k_dt(&times, 1000), None);
-    assert_eq!(times.len(), 10_001);
+    assert_eq!(times.len(), 12_001);
     // The second autopilot took over at the sample the plant was waiting on and flew to the
     // end, one step per sample.
     let f2 = Log::read(&d.join("flight-2.csv"));
     let t2 = f2.times_usec();
     assert_eq!(first_not_k_dt(&t2, 1000), None);
-    assert_eq!(*t2.last().unwrap(), 10_000_000);
+    assert_eq!(*t2.last().unwrap(), 12_000_000);
     let restart_s = t2[0] as f64 / 1e6;
     assert!(
         (7.0..9.8).contains(&restart_s),
@@ -540,7 +540,7 @@ fn a_killed_autopilot_restarted_mid_flight_resumes_the_lockstep_run_at_the_plant
          max |h - h_clean| {:.2} mm; motor-1 estimate {:.3} N at take-over, {:.3} N 1 s later",
         dev * 1e3,
         df1[0],
-        df1[1000.min(df1.len() - 1)]
+        df1[1000]
     );
     // Felt: the new observer starts at 0 with motor 1's 0.5-1.5 N loss present and
     // re-converges within about a second.
