@@ -633,3 +633,115 @@ fn a_killed_plant_restarted_on_its_port_gets_a_new_flight_identical_to_a_clean_o
         restart - 1
     );
 }
+
+#[test]
+fn in_real_time_the_autopilot_and_then_the_plant_restart_and_the_pair_keeps_flying() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let scenario = scenarios::hover(d, 8.0);
+    let plant_args = |sim: String, name: &str, duration: &str| {
+        vec![
+            s("--sim"),
+            sim,
+            s("--realtime"),
+            s("--scenario"),
+            path(&scenario),
+            s("--duration"),
+            s(duration),
+            s("--truth-log"),
+            path(&d.join(format!("{name}-truth.csv"))),
+            s("--peer-timeout"),
+            s("5"),
+        ]
+    };
+    let ap_args = |plant: SocketAddr| {
+        vec![
+            s("--sim"),
+            format!("udpout:{plant}"),
+            s("--realtime"),
+            s("--scenario"),
+            path(&scenario),
+            s("--gcs"),
+            s("none"),
+            s("--sim-timeout"),
+            s("5"),
+        ]
+    };
+    let (mut plant1, addr) = start_plant(
+        d,
+        "plant-1",
+        &plant_args(s("udpin:127.0.0.1:0"), "plant-1", "8"),
+    )
+    .unwrap();
+    let mut ap1 = start_autopilot(d, "autopilot-1", &ap_args(addr)).unwrap();
+    // The autopilot dies at 3 s (the motor-2 loss came at 2 s); the plant holds its last
+    // command for the 0.3 s until a new one takes over.
+    std::thread::sleep(Duration::from_secs(3));
+    ap1.signal("KILL");
+    assert!(ap1.wait_exit(Duration::from_secs(5)).is_some());
+    std::thread::sleep(Duration::from_millis(300));
+    let mut ap2 = start_autopilot(d, "autopilot-2", &ap_args(addr)).unwrap();
+    // Then the plant dies at about 6.5 s and a new one starts on its port.
+    std::thread::sleep(Duration::from_millis(3200));
+    plant1.signal("KILL");
+    assert!(plant1.wait_exit(Duration::from_secs(5)).is_some());
+    std::thread::sleep(Duration::from_millis(300));
+    let (mut plant2, addr2) = start_plant(
+        d,
+        "plant-2",
+        &plant_args(format!("udpin:{addr}"), "plant-2", "4"),
+    )
+    .unwrap();
+    assert_eq!(addr2, addr);
+    finished(&mut plant2, Duration::from_secs(30));
+    finished(&mut ap2, Duration::from_secs(10));
+    let log = ap2.log_text();
+    assert!(
+        log.contains("sim link lost") && log.contains("the plant restarted"),
+        "{log}"
+    );
+    // Through the autopilot's restart (plant 1's log, as far as it was written before the
+    // kill) and in the new plant's flight.
+    let t1 = Log::read(&d.join("plant-1-truth.csv"));
+    let window = |log: &Log, a: f64, b: f64| {
+        let (t, h) = (log.col("t_s"), log.col("true_h_m"));
+        let tilt: Vec<f64> = log
+            .col("true_phi_rad")
+            .iter()
+            .zip(log.col("true_theta_rad"))
+            .map(|(p, q)| p.abs().max(q.abs()).to_degrees())
+            .collect();
+        let mut e: f64 = 0.0;
+        let mut tl: f64 = 0.0;
+        for i in 0..t.len() {
+            if t[i] >= a && t[i] < b {
+                e = e.max((h[i] - 1.0).abs());
+                tl = tl.max(tilt[i]);
+            }
+        }
+        (e, tl)
+    };
+    let last1 = *t1.col("t_s").last().unwrap();
+    let (e_restart, tilt_restart) = window(&t1, 2.9, last1);
+    let t2 = Log::read(&d.join("plant-2-truth.csv"));
+    let (e_new, tilt_new) = window(&t2, 0.0, 4.0);
+    eprintln!(
+        "real time: autopilot killed at 3 s and replaced 0.3 s later: max |e_h| {:.1} mm, tilt {:.2} deg \
+         from 2.9 s to {last1:.1} s; plant replaced at ~6.5 s: the new flight holds within {:.1} mm, {:.2} deg",
+        e_restart * 1e3,
+        tilt_restart,
+        e_new * 1e3,
+        tilt_new
+    );
+    assert!(last1 > 4.5, "plant 1's log ends at {last1} s");
+    // Measured: 20 mm from 2.9 s (the tail of the 2 s fault transient dominates; the 0.3 s with
+    // the last command held and the new observer's convergence add little) and 22 mm in the
+    // new flight (its own motor-2 loss at 2 s, 18.6 mm when clean, plus the 100 ms before the
+    // restart is recognised, flown on the old plant's state). 0.1 m / 3 deg and 5 cm / 1 deg
+    // leave 2-5x margin and still fail a pair that did not resume.
+    assert!(
+        e_restart < 0.1 && tilt_restart < 3.0,
+        "{e_restart} m, {tilt_restart} deg"
+    );
+    assert!(e_new < 0.05 && tilt_new < 1.0, "{e_new} m, {tilt_new} deg");
+}
