@@ -621,7 +621,7 @@ impl FailureCommand {
                 ramp_s,
             } => {
                 for motor in motors.indices() {
-                    faults.inject(FaultEvent {
+                    faults.replace(FaultEvent {
                         motor,
                         start_s: t_s,
                         ramp_s,

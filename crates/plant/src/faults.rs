@@ -112,11 +112,37 @@ impl FaultSchedule {
         self.events.push(event);
     }
 
-    /// Ends, at `t_s`, every fault on `motor` (0-based), or on all motors when `None`
-    /// (`FAILURE_TYPE_OK`).
+    /// A live injection (`MAV_CMD_INJECT_FAILURE`): the new fault replaces whatever fault has
+    /// already started on its motor (a second "30 %" after a first one is 30 %, not 60 %;
+    /// scheduled faults that have not started yet stay), and every event that has ended by
+    /// the new one's start is dropped. So however many injections a ground tool sends, the
+    /// schedule holds at most one live fault per motor besides the scenario's future ones, and
+    /// the per-step cost stays bounded.
+    pub fn replace(&mut self, event: FaultEvent) {
+        let now = event.start_s;
+        for e in &mut self.events {
+            if e.motor == event.motor && e.start_s <= now && e.end_s.is_none_or(|end| end > now) {
+                e.end_s = Some(now);
+            }
+        }
+        self.prune(now);
+        self.events.push(event);
+    }
+
+    /// Drops the events that contribute nothing from `t_s` on (ended at or before it).
+    pub fn prune(&mut self, t_s: f64) {
+        self.events
+            .retain(|e| e.end_s.is_none_or(|end| end > t_s && end > e.start_s));
+    }
+
+    /// Ends, at `t_s`, every fault that has started on `motor` (0-based), or on all motors when
+    /// `None` (`FAILURE_TYPE_OK`). Scheduled faults that have not started yet stay.
     pub fn clear(&mut self, motor: Option<usize>, t_s: f64) {
         for e in &mut self.events {
-            if motor.is_none_or(|m| m == e.motor) && e.end_s.is_none_or(|end| end > t_s) {
+            if motor.is_none_or(|m| m == e.motor)
+                && e.start_s <= t_s
+                && e.end_s.is_none_or(|end| end > t_s)
+            {
                 e.end_s = Some(t_s);
             }
         }
@@ -187,6 +213,44 @@ mod tests {
         s.clear(Some(0), 3.0);
         assert_eq!(s.apply(3.0, &cmd)[0], 4.0);
         assert_eq!(s.apply(2.5, &cmd)[0], 0.0);
+    }
+
+    #[test]
+    fn live_injections_replace_and_do_not_accumulate() {
+        let scheduled = FaultEvent {
+            motor: 1,
+            start_s: 100.0,
+            ramp_s: 0.0,
+            end_s: None,
+            kind: FaultKind::Total,
+        };
+        let mut s = FaultSchedule::new(vec![scheduled]);
+        let cmd = Vec4::repeat(5.0);
+        for k in 0..10_000 {
+            let t = k as f64 * 0.01;
+            let fraction = if k % 2 == 0 { 0.3 } else { 0.6 };
+            s.replace(FaultEvent {
+                motor: 1,
+                start_s: t,
+                ramp_s: 0.0,
+                end_s: None,
+                kind: FaultKind::Partial { fraction },
+            });
+            if k % 3 == 0 {
+                s.clear(Some(1), t + 0.005);
+            }
+            assert!(
+                s.events().len() <= 2,
+                "{} events after {k} injections",
+                s.events().len()
+            );
+        }
+        // The last injection (k = 9999 at 99.99 s, 60 %, cleared at 99.995 s) alone acts, not
+        // the sum of all before it.
+        assert!((s.delta_f(99.992, &cmd)[1] + 3.0).abs() < 1e-12);
+        assert_eq!(s.delta_f(99.996, &cmd)[1], 0.0);
+        // The scenario's future fault survived the stream of injections.
+        assert_eq!(s.delta_f(150.0, &cmd)[1], -5.0);
     }
 
     #[test]
