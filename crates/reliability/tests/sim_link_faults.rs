@@ -358,8 +358,8 @@ fn silent_plant_is_detected(realtime: bool) -> Duration {
         .trim_end_matches(" ms")
         .parse()
         .unwrap_or_else(|_| panic!("`{text}`"));
-    // COM_SIM_LOSS_T = 100 ms; the deadline wait is late by at most a receive-timeout tick.
-    assert!((100.0..=115.0).contains(&silence_ms), "`{text}`");
+    // COM_SIM_LOSS_T = 80 ms; the deadline wait is late by at most a receive-timeout tick.
+    assert!((80.0..=95.0).contains(&silence_ms), "`{text}`");
     if realtime {
         // Telemetry keeps flowing in real time: SYS_STATUS shows the sensors unhealthy.
         let unhealthy = v.gcs.wait_for(Duration::from_secs(3), |m| {
@@ -417,10 +417,11 @@ fn silent_plant_is_detected(realtime: bool) -> Duration {
     detection
 }
 
-// COM_SIM_LOSS_T = 0.1 s (default). Measured: the report reaches the ground 97-107 ms after
-// the test's `kill -STOP` returned (the plant stops a few ms before that, and its last sample
-// is up to a period older). 150 ms leaves room for a loaded machine without accepting a
-// detector that polls slowly; 80 ms checks it does not fire before COM_SIM_LOSS_T.
+// COM_SIM_LOSS_T = 0.08 s (default). Measured with 0.1 s: the report reached the ground 97-107
+// ms after the test's `kill -STOP` returned (the plant stops a few ms before that, and its last
+// sample is up to a period older), so 0.08 s reports within 100 ms on a quiet machine. 150 ms
+// leaves room for a loaded machine without accepting a detector that polls slowly; 60 ms
+// checks it does not fire before COM_SIM_LOSS_T.
 const DETECTION_BOUND: Duration = Duration::from_millis(150);
 
 #[test]
@@ -431,7 +432,7 @@ fn a_silent_plant_is_reported_within_com_sim_loss_t_and_arming_is_refused_lockst
         d.as_secs_f64() * 1e3
     );
     assert!(
-        d >= Duration::from_millis(80) && d <= DETECTION_BOUND,
+        d >= Duration::from_millis(60) && d <= DETECTION_BOUND,
         "{d:?}"
     );
 }
@@ -444,7 +445,7 @@ fn a_silent_plant_is_reported_within_com_sim_loss_t_and_arming_is_refused_real_t
         d.as_secs_f64() * 1e3
     );
     assert!(
-        d >= Duration::from_millis(80) && d <= DETECTION_BOUND,
+        d >= Duration::from_millis(60) && d <= DETECTION_BOUND,
         "{d:?}"
     );
 }
