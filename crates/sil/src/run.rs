@@ -76,7 +76,27 @@ pub struct RunArgs {
     /// wake each other ~25 000 times per simulated second (docs/performance.md).
     #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = clap::value_parser!(i8).range(-20..=19))]
     pub nice: Option<i8>,
+    /// Pin both processes to this CPU (through `taskset -c`). Lockstep default: both on one
+    /// CPU chosen from sil's PID, because on an idle VM a wake-up across CPUs costs ~90 µs
+    /// (the idle CPU's exit) and on one CPU it is a plain context switch: measured 10× vs 90×
+    /// real time (docs/performance.md).
+    #[arg(long, value_name = "N", conflicts_with = "no_pin")]
+    pub cpu: Option<usize>,
+    /// Do not pin the two processes to one CPU (the real-time default).
+    #[arg(long)]
+    pub no_pin: bool,
 }
+
+/// The CPU both lockstep processes share by default: chosen from this process's PID so that
+/// parallel runs (a test suite) spread over the CPUs. `None` when `taskset` is not installed.
+pub fn default_lockstep_cpu() -> Option<usize> {
+    let n = std::thread::available_parallelism().map_or(1, |n| n.get());
+    Path::new(TASKSET)
+        .exists()
+        .then(|| std::process::id() as usize % n)
+}
+
+const TASKSET: &str = "/usr/bin/taskset";
 
 /// Maps plant-sim's address to the address the autopilot is told to send to (tests put a
 /// lossy relay in between).
@@ -103,6 +123,8 @@ pub struct FlightOptions {
     pub rt_priority: Option<u8>,
     /// Run both at this niceness (`nice -n N`).
     pub nice: Option<i8>,
+    /// Pin both to this CPU (`taskset -c N`).
+    pub cpu: Option<usize>,
 }
 
 impl std::fmt::Debug for FlightOptions {
@@ -116,6 +138,7 @@ impl std::fmt::Debug for FlightOptions {
             .field("relay", &self.relay.is_some())
             .field("rt_priority", &self.rt_priority)
             .field("nice", &self.nice)
+            .field("cpu", &self.cpu)
             .finish()
     }
 }
@@ -132,6 +155,7 @@ impl FlightOptions {
             relay: None,
             rt_priority: None,
             nice: None,
+            cpu: default_lockstep_cpu(),
         }
     }
 }
@@ -300,6 +324,9 @@ pub fn fly(
     // the PID the guard holds is the program's.
     let command = |program: &Path| {
         let mut prefix: Vec<String> = Vec::new();
+        if let Some(cpu) = options.cpu {
+            prefix.extend([TASKSET.into(), "-c".into(), cpu.to_string()]);
+        }
         if let Some(p) = options.rt_priority {
             prefix.extend(["chrt".into(), "-f".into(), p.to_string()]);
         }
@@ -640,6 +667,11 @@ pub fn main(args: &RunArgs) -> anyhow::Result<ExitCode> {
         relay: None,
         rt_priority: args.rt_priority,
         nice: args.nice,
+        cpu: match (args.cpu, args.no_pin || args.realtime) {
+            (Some(cpu), _) => Some(cpu),
+            (None, true) => None,
+            (None, false) => default_lockstep_cpu(),
+        },
     };
     run_and_report(
         &scenario,
