@@ -1,5 +1,7 @@
 //! The `sil` binary as a user meets it: exit codes, what it prints, what it refuses.
 
+mod hover;
+
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -17,36 +19,13 @@ fn text(bytes: &[u8]) -> String {
 }
 
 /// A 3 s hover with one fault at 1 s, and a criterion no run can meet.
-const IMPOSSIBLE: &str = r#"
-name = "impossible"
-
-[vehicle]
-preset = "paper"
-
-[plant]
-model = "paper"
-
-[controller]
-k1 = [2.0, 2.0, 0.1, 2.0]
-k2 = [2.0, 2.0, 0.1, 2.0]
-a = [10.0, 10.0, 10.0, 10.0]
-rate_hz = 500.0
-
-[sim]
-duration_s = 3.0
-
-[initial]
-h_m = 1.0
-
-[reference.phi_rad]
-terms = []
-[reference.theta_rad]
-terms = []
-[reference.psi_rad]
-terms = []
-[reference.h_m]
-terms = [{ amp = 1.0 }]
-
+fn impossible() -> String {
+    hover::hover_toml(
+        "impossible",
+        500.0,
+        3.0,
+        1.0,
+        r#"
 [[fault]]
 motor = 2
 kind = "offset"
@@ -63,13 +42,15 @@ min = 1000.0
 controller = "backstepping"
 metric = "saturated_steps"
 max = 0
-"#;
+"#,
+    )
+}
 
 #[test]
 fn failing_criteria_exit_2_and_name_metric_bound_and_value() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("impossible.toml");
-    std::fs::write(&file, IMPOSSIBLE).unwrap();
+    std::fs::write(&file, impossible()).unwrap();
     let out = dir.path().join("report");
     let o = sil(
         &[
@@ -118,7 +99,7 @@ fn a_broken_scenario_is_refused_with_file_and_key_without_panicking() {
     let file = dir.path().join("broken.toml");
     std::fs::write(
         &file,
-        IMPOSSIBLE.replace("k1 = [2.0, 2.0, 0.1, 2.0]", "k1 = [2.0, 2.0, 0.1]"),
+        impossible().replace("k1 = [2.0, 2.0, 0.1, 2.0]", "k1 = [2.0, 2.0, 0.1]"),
     )
     .unwrap();
     let o = sil(

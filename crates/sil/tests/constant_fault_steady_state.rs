@@ -2,6 +2,8 @@
 //! `S1_ss = (I + K1 K2)⁻¹ G(ξ1) B ΔF` (`dobc::bounds::backstepping_steady_state`), and DOBC at
 //! zero: a hover scenario with three constant losses from t = 0, flown in the closed loop.
 
+mod hover;
+
 use dobc::{Law, Vec4};
 use scenario::Scenario;
 use sil::run_in_process;
@@ -10,37 +12,13 @@ use sil::run_in_process;
 /// (abrupt, constant). Every axis gets an offset: roll from F4 − F2, pitch from F3 − F1, yaw
 /// from the unbalanced drag torques, altitude from the 0.9 N of lost thrust. 150 s so that the
 /// slow yaw loop (poles −0.1 ± j, envelope e^{−0.1 t}) has settled to e^{−15} = 3e-7.
-const HOVER: &str = r#"
-name = "constant-fault-hover"
-description = "hover at 5 m, constant losses on motors 1-3 from t = 0"
-
-[vehicle]
-preset = "paper"
-
-[plant]
-model = "paper"
-
-[controller]
-k1 = [2.0, 2.0, 0.1, 2.0]
-k2 = [2.0, 2.0, 0.1, 2.0]
-a = [10.0, 10.0, 10.0, 10.0]
-rate_hz = 250.0
-
-[sim]
-duration_s = 150.0
-
-[initial]
-h_m = 5.0
-
-[reference.phi_rad]
-terms = []
-[reference.theta_rad]
-terms = []
-[reference.psi_rad]
-terms = []
-[reference.h_m]
-terms = [{ amp = 5.0 }]
-
+fn constant_fault_hover() -> String {
+    hover::hover_toml(
+        "constant-fault-hover",
+        250.0,
+        150.0,
+        5.0,
+        r#"
 [[fault]]
 motor = 1
 kind = "offset"
@@ -61,11 +39,14 @@ kind = "offset"
 start_s = 0.0
 ramp_s = 0.0
 bias_n = 0.3
-"#;
+"#,
+    )
+}
 
 #[test]
 fn backstepping_settles_at_the_closed_form_offset_and_dobc_at_zero() {
-    let scenario = Scenario::from_toml_str(HOVER, "constant-fault-hover").expect("valid scenario");
+    let scenario = Scenario::from_toml_str(&constant_fault_hover(), "constant-fault-hover")
+        .expect("valid scenario");
     let df = Vec4::new(-0.4, -0.2, -0.3, 0.0);
 
     let bs = run_in_process(&scenario, Law::Backstepping);

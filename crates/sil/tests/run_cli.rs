@@ -2,6 +2,7 @@
 //! printed when they do not, 1 with a clear message when the processes cannot be found; the
 //! per-process logs are in DIR/<law>/.
 
+mod hover;
 mod run_support;
 
 use std::path::Path;
@@ -21,29 +22,13 @@ fn text(b: &[u8]) -> String {
 }
 
 /// 3 s at 500 Hz with a fault at 1 s, and a criterion no run can meet.
-const IMPOSSIBLE: &str = r#"
-name = "impossible"
-[vehicle]
-preset = "paper"
-[plant]
-model = "paper"
-[controller]
-k1 = [2.0, 2.0, 0.1, 2.0]
-k2 = [2.0, 2.0, 0.1, 2.0]
-a = [10.0, 10.0, 10.0, 10.0]
-rate_hz = 500.0
-[sim]
-duration_s = 3.0
-[initial]
-h_m = 1.0
-[reference.phi_rad]
-terms = []
-[reference.theta_rad]
-terms = []
-[reference.psi_rad]
-terms = []
-[reference.h_m]
-terms = [{ amp = 1.0 }]
+fn impossible() -> String {
+    hover::hover_toml(
+        "impossible",
+        500.0,
+        3.0,
+        1.0,
+        r#"
 [[fault]]
 motor = 2
 kind = "offset"
@@ -54,12 +39,14 @@ bias_n = 1.0
 controller = "dobc"
 metric = "tracking.post_fault.h_m.rms"
 min = 1000.0
-"#;
+"#,
+    )
+}
 
 #[test]
 fn sil_run_exits_2_and_names_the_failed_criterion_and_leaves_both_logs() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("impossible.toml"), IMPOSSIBLE).unwrap();
+    std::fs::write(dir.path().join("impossible.toml"), impossible()).unwrap();
     let o = sil(&["run", "impossible.toml", "--out", "r"], dir.path(), None);
     let stdout = text(&o.stdout);
     assert_eq!(

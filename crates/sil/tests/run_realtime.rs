@@ -3,6 +3,7 @@
 //! measured and reported. (The timing goals themselves — p99 ≤ 100 µs, no overrun in 60 s — are
 //! benchmarks, `scripts/bench-two-process`, not asserted here: CI machines are shared.)
 
+mod hover;
 mod run_support;
 
 use dobc::Law;
@@ -11,42 +12,28 @@ use sil::run::{FlightOptions, fly};
 use std::time::{Duration, Instant};
 
 /// 3 s at 500 Hz: hold 1 m, a 30 % loss on motor 2 ramped in from 1 s.
-const HOLD: &str = r#"
-name = "realtime-hold"
-[vehicle]
-preset = "paper"
-[plant]
-model = "paper"
-[controller]
-k1 = [2.0, 2.0, 0.1, 2.0]
-k2 = [2.0, 2.0, 0.1, 2.0]
-a = [10.0, 10.0, 10.0, 10.0]
-rate_hz = 500.0
-[sim]
-duration_s = 3.0
-[initial]
-h_m = 1.0
-[reference.phi_rad]
-terms = []
-[reference.theta_rad]
-terms = []
-[reference.psi_rad]
-terms = []
-[reference.h_m]
-terms = [{ amp = 1.0 }]
+fn hold() -> String {
+    hover::hover_toml(
+        "realtime-hold",
+        500.0,
+        3.0,
+        1.0,
+        r#"
 [[fault]]
 motor = 2
 kind = "offset"
 start_s = 1.0
 ramp_s = 0.5
 bias_n = 1.4715
-"#;
+"#,
+    )
+}
 
 #[test]
 fn a_real_time_flight_tracks_and_reports_its_loop_timing() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("hold.toml");
-    std::fs::write(&path, HOLD).unwrap();
+    std::fs::write(&path, hold()).unwrap();
     let scenario = Scenario::load(&path).unwrap();
     let mut options = FlightOptions::lockstep(&scenario);
     options.realtime = true;
