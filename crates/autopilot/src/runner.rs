@@ -488,6 +488,6 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         eprintln!("autopilot: {}", link::gcs::summary_line(gcs.counters())); // reliability
         gcs.stop();
     }
-    flight.summary.cpu_s = rt::cpu_time_s();
+    flight.summary.cpu_s = Some(rt::cpu_time_s());
     Ok(flight.summary)
 }

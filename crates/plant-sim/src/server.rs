@@ -277,7 +277,7 @@ fn finish(mut sim: Sim<'_>, start: Instant) -> anyhow::Result<Summary> {
     };
     s.refused = sim.link.stats().refused;
     s.link_dropped = sim.link.link_stats().dropped();
-    s.cpu_s = rt::cpu_time_s();
+    s.cpu_s = Some(rt::cpu_time_s());
     let _ = sim.scenario;
     Ok(sim.summary)
 }

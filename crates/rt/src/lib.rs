@@ -206,17 +206,14 @@ impl Shutdown {
     }
 }
 
-/// CPU time this process has used [s] (`/proc/self/schedstat`, nanoseconds on CPU, all
-/// threads); `None` where it cannot be read.
-pub fn cpu_time_s() -> Option<f64> {
-    // /proc/self/schedstat covers the main thread only; sum the tasks.
-    let mut total_ns = 0u64;
-    for entry in std::fs::read_dir("/proc/self/task").ok()? {
-        let path = entry.ok()?.path().join("schedstat");
-        let text = std::fs::read_to_string(path).ok()?;
-        total_ns += text.split_whitespace().next()?.parse::<u64>().ok()?;
-    }
-    Some(total_ns as f64 * 1e-9)
+/// CPU time this process has used [s]: all its threads, also those that have already ended
+/// (`CLOCK_PROCESS_CPUTIME_ID`, nanosecond resolution).
+///
+/// Summing `/proc/self/task/*/schedstat` instead loses the time of threads that have exited
+/// and races with threads exiting while the directory is read.
+pub fn cpu_time_s() -> f64 {
+    let t = rustix::time::clock_gettime(rustix::time::ClockId::ProcessCPUTime);
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
 }
 
 #[cfg(test)]
@@ -250,7 +247,7 @@ mod tests {
     #[test]
     fn cpu_time_grows_with_work() {
         // Busy work must show up as CPU time; the machine is shared, so wall time is only a cap.
-        let a = cpu_time_s().expect("/proc/self/task/*/schedstat");
+        let a = cpu_time_s();
         let t = Instant::now();
         let mut x = 0u64;
         let mut b = a;
@@ -258,8 +255,38 @@ mod tests {
             for _ in 0..100_000 {
                 x = x.wrapping_add(std::hint::black_box(1));
             }
-            b = cpu_time_s().unwrap();
+            b = cpu_time_s();
         }
         assert!(b - a >= 0.02, "{a} → {b} after {:?} ({x})", t.elapsed());
+    }
+
+    #[test]
+    fn cpu_time_of_threads_that_have_ended_is_kept() {
+        // The sum over /proc/self/task lost an exited thread's time (and CI once caught it
+        // reading a task that vanished mid-scan); the process clock keeps it.
+        let a = cpu_time_s();
+        std::thread::spawn(|| {
+            let t = Instant::now();
+            // This thread's own clock, so that other tests' threads cannot do its work.
+            let own = || {
+                let t = rustix::time::clock_gettime(rustix::time::ClockId::ThreadCPUTime);
+                t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+            };
+            let start = own();
+            let mut x = 0u64;
+            while own() - start < 0.02 && t.elapsed() < Duration::from_secs(10) {
+                for _ in 0..100_000 {
+                    x = x.wrapping_add(std::hint::black_box(1));
+                }
+            }
+            std::hint::black_box(x);
+        })
+        .join()
+        .unwrap();
+        let b = cpu_time_s();
+        assert!(
+            b - a >= 0.02,
+            "{a} → {b}: the ended thread's CPU time was lost"
+        );
     }
 }
