@@ -74,11 +74,7 @@ impl Reference {
 
     /// True when every component is finite.
     pub fn is_finite(&self) -> bool {
-        self.pos
-            .iter()
-            .chain(self.vel.iter())
-            .chain(self.acc.iter())
-            .all(|v| v.is_finite())
+        crate::all_finite(&self.pos) & crate::all_finite(&self.vel) & crate::all_finite(&self.acc)
     }
 }
 
@@ -262,7 +258,7 @@ impl Dobc {
         );
         let (force_n, saturated) = saturate(&out.force_n, self.model.vehicle().force_max_n);
         self.observer
-            .advance_with(&self.model, &a, self.dt_s, state, &terms, &force_n);
+            .advance_with(&self.model, &a, self.dt_s, &terms, &force_n);
         self.last = StepStatus {
             df_hat,
             s1: out.s1,

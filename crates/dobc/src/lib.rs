@@ -26,6 +26,7 @@ mod control;
 pub mod kinematics;
 mod model;
 mod observer;
+pub mod trig;
 mod vehicle;
 
 pub use control::{Dobc, Gains, Law, LawOutput, Reference, StepStatus, control_law, saturate};
@@ -37,3 +38,9 @@ pub use vehicle::{Rotor, Spin, Vehicle, VehicleError};
 pub type Vec4 = nalgebra::Vector4<f64>;
 /// 4×4 matrix.
 pub type Mat4 = nalgebra::Matrix4<f64>;
+
+/// True when all four entries are finite (branch-free: this guards every control step).
+#[inline]
+pub(crate) fn all_finite(v: &Vec4) -> bool {
+    v[0].is_finite() & v[1].is_finite() & v[2].is_finite() & v[3].is_finite()
+}

@@ -28,10 +28,7 @@ impl State {
 
     /// True when every component is finite.
     pub fn is_finite(&self) -> bool {
-        self.xi1
-            .iter()
-            .chain(self.xi2.iter())
-            .all(|v| v.is_finite())
+        crate::all_finite(&self.xi1) & crate::all_finite(&self.xi2)
     }
 }
 
@@ -42,6 +39,11 @@ pub struct Model {
     vehicle: Vehicle,
     b: Mat4,
     b_inv: Mat4,
+    /// The constant parts of `f` and `G`, derived once so that a step divides only by
+    /// `cos φ cos θ`: ((Iy − Iz)/Ix, (Iz − Ix)/Iy, (Ix − Iy)/Iz), (l/Ix, l/Iy, 1/Iz), 1/m.
+    gyro: [f64; 3],
+    g_const: [f64; 3],
+    inv_mass: f64,
 }
 
 impl Model {
@@ -68,7 +70,15 @@ impl Model {
         if ((b * b_inv) - Mat4::identity()).amax() > 1e-9 || !b_inv.iter().all(|v| v.is_finite()) {
             return Err(VehicleError::SingularAllocation);
         }
-        Ok(Self { vehicle, b, b_inv })
+        let [ix, iy, iz] = vehicle.inertia_kg_m2;
+        Ok(Self {
+            vehicle,
+            b,
+            b_inv,
+            gyro: [(iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz],
+            g_const: [l / ix, l / iy, 1.0 / iz],
+            inv_mass: 1.0 / vehicle.mass_kg,
+        })
     }
 
     /// The paper's vehicle (Table I, "+" frame).
@@ -93,12 +103,11 @@ impl Model {
 
     /// `f(ξ2)`, eq. (4): gyroscopic coupling and gravity.
     pub fn f(&self, xi2: &Vec4) -> Vec4 {
-        let [ix, iy, iz] = self.vehicle.inertia_kg_m2;
         let (p, q, r) = (xi2[0], xi2[1], xi2[2]);
         Vec4::new(
-            (iy - iz) * q * r / ix,
-            (iz - ix) * p * r / iy,
-            (ix - iy) * p * q / iz,
+            self.gyro[0] * q * r,
+            self.gyro[1] * p * r,
+            self.gyro[2] * p * q,
             -self.vehicle.gravity_m_s2,
         )
     }
@@ -111,34 +120,51 @@ impl Model {
     /// Diagonal of `G(ξ1)`, eq. (5): (l/Ix, l/Iy, 1/Iz, cos φ cos θ / m). The last entry uses
     /// the unclamped cosine product: this is the plant's own gain.
     pub fn g_diag(&self, xi1: &Vec4) -> Vec4 {
-        let v = &self.vehicle;
-        Vec4::new(
-            v.arm_m / v.inertia_kg_m2[0],
-            v.arm_m / v.inertia_kg_m2[1],
-            1.0 / v.inertia_kg_m2[2],
-            xi1[0].cos() * xi1[1].cos() / v.mass_kg,
-        )
+        self.g_diag_from_cosines(xi1[0].cos() * xi1[1].cos())
+    }
+
+    /// [`Model::g_diag`] given `cos φ cos θ` (unclamped).
+    pub fn g_diag_from_cosines(&self, cos_phi_cos_theta: f64) -> Vec4 {
+        let [gx, gy, gz] = self.g_const;
+        Vec4::new(gx, gy, gz, cos_phi_cos_theta * self.inv_mass)
     }
 
     /// Diagonal of `G⁻¹(ξ1)` = (Ix/l, Iy/l, Iz, m / (cos φ cos θ)) (NOTES.md), with the cosine
     /// product clamped at [`MIN_TILT_COSINE`].
     pub fn g_inv_diag(&self, xi1: &Vec4) -> Vec4 {
+        self.g_inv_diag_from_cosines(xi1[0].cos() * xi1[1].cos())
+    }
+
+    /// [`Model::g_inv_diag`] given `cos φ cos θ` (clamped here).
+    pub fn g_inv_diag_from_cosines(&self, cos_phi_cos_theta: f64) -> Vec4 {
         let v = &self.vehicle;
         Vec4::new(
             v.inertia_kg_m2[0] / v.arm_m,
             v.inertia_kg_m2[1] / v.arm_m,
             v.inertia_kg_m2[2],
-            v.mass_kg / self.tilt_cosine(xi1),
+            v.mass_kg / cos_phi_cos_theta.max(MIN_TILT_COSINE),
         )
     }
 
     /// `dξ2/dt = f(ξ2) + G(ξ1) B (F + ΔF)`, eq. (7), given the force the rotors actually
     /// produce, `F + ΔF`.
     pub fn xi2_dot(&self, state: &State, applied_force_n: &Vec4) -> Vec4 {
-        self.f(&state.xi2)
+        self.xi2_dot_from_parts(
+            &state.xi2,
+            state.xi1[0].cos() * state.xi1[1].cos(),
+            &self.wrench(applied_force_n),
+        )
+    }
+
+    /// [`Model::xi2_dot`] from its parts: `cos φ cos θ` of the state (the only way ξ1 enters
+    /// eq. 7) and the generalised forces `B (F + ΔF)` ([`Model::wrench`]). An integrator that
+    /// knows them cheaply (the cosines from [`crate::trig`], one wrench per distinct force of
+    /// an RK4 step) need not recompute them at every stage.
+    pub fn xi2_dot_from_parts(&self, xi2: &Vec4, cos_phi_cos_theta: f64, wrench: &Vec4) -> Vec4 {
+        self.f(xi2)
             + self
-                .g_diag(&state.xi1)
-                .component_mul(&(self.b * applied_force_n))
+                .g_diag_from_cosines(cos_phi_cos_theta)
+                .component_mul(wrench)
     }
 
     /// Full state derivative of eq. (7).

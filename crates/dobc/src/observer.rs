@@ -1,7 +1,7 @@
 //! The fault observer of Proposition 1, eqs. (10)–(13), with the eq. (13) correction.
 
 use crate::Vec4;
-use crate::model::{Model, State};
+use crate::model::{MIN_TILT_COSINE, Model, State};
 
 /// Largest `aᵢ · dt` accepted for the observer: forward Euler (see [`FaultObserver::advance`])
 /// is stable for `a dt < 2` and free of sign-alternating error for `a dt ≤ 1`; at 1 kHz this
@@ -44,12 +44,7 @@ impl FaultObserver {
     /// `(∂P/∂ξ1) ξ2 = A B⁻¹ (0, 0, 0, m ḣ (φ̇ tan φ + θ̇ tan θ) / (cos φ cos θ))` (NOTES.md):
     /// only the altitude entry of `G⁻¹` depends on ξ1.
     pub fn dp_dxi1_xi2(model: &Model, a: &Vec4, state: &State) -> Vec4 {
-        let (phi, theta) = (state.xi1[0], state.xi1[1]);
-        let (dphi, dtheta, dh) = (state.xi2[0], state.xi2[1], state.xi2[3]);
-        let m = model.vehicle().mass_kg;
-        let c = model.tilt_cosine(&state.xi1);
-        let w = m * dh * (dphi * phi.tan() + dtheta * theta.tan()) / c;
-        a.component_mul(&(model.b_inv().column(3) * w))
+        Terms::new(model, a, state).dp_dxi1_xi2
     }
 
     /// The estimate ΔF̂ = ẑ + P(ξ1, ξ2), eq. (13) corrected [N per motor].
@@ -60,21 +55,13 @@ impl FaultObserver {
     /// The part of dẑ/dt that does not depend on ẑ, `r(ξ, F)`: `dẑ/dt = −A ẑ + r`.
     /// `force_n` is the force the controller actually commanded to the rotors after limiting.
     pub fn drive(model: &Model, a: &Vec4, state: &State, force_n: &Vec4) -> Vec4 {
-        Self::drive_with(model, a, state, &Terms::new(model, a, state), force_n)
+        Self::drive_with(model, a, &Terms::new(model, a, state), force_n)
     }
 
     /// [`FaultObserver::drive`] with the state's shared terms already computed.
-    pub(crate) fn drive_with(
-        model: &Model,
-        a: &Vec4,
-        state: &State,
-        terms: &Terms,
-        force_n: &Vec4,
-    ) -> Vec4 {
+    pub(crate) fn drive_with(model: &Model, a: &Vec4, terms: &Terms, force_n: &Vec4) -> Vec4 {
         let f_term = model.b_inv() * terms.g_inv.component_mul(&terms.f);
-        -Self::dp_dxi1_xi2(model, a, state)
-            - a.component_mul(&f_term)
-            - a.component_mul(&(force_n + terms.p))
+        -terms.dp_dxi1_xi2 - a.component_mul(&f_term) - a.component_mul(&(force_n + terms.p))
     }
 
     /// dẑ/dt, eq. (12) with (17) substituted: `−A ẑ + r(ξ, F)`.
@@ -108,31 +95,41 @@ impl FaultObserver {
         model: &Model,
         a: &Vec4,
         dt_s: f64,
-        state: &State,
         terms: &Terms,
         force_n: &Vec4,
     ) {
-        let r = Self::drive_with(model, a, state, terms, force_n);
+        let r = Self::drive_with(model, a, terms, force_n);
         self.z_hat += (r - a.component_mul(&self.z_hat)) * dt_s;
     }
 }
 
 /// What the observer and the law both need from one sampled state, computed once per step:
-/// `G⁻¹(ξ1)`, `f(ξ2)` and `P(ξ1, ξ2)`.
+/// `G⁻¹(ξ1)`, `f(ξ2)`, `P(ξ1, ξ2)` and `(∂P/∂ξ1) ξ2`. The angles enter only through
+/// `sin` and `cos` of φ and θ: one `sin_cos` each, `tan = sin / cos` (within an ulp or two of
+/// libm's `tan`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Terms {
     pub(crate) g_inv: Vec4,
     pub(crate) f: Vec4,
     pub(crate) p: Vec4,
+    pub(crate) dp_dxi1_xi2: Vec4,
 }
 
 impl Terms {
     pub(crate) fn new(model: &Model, a: &Vec4, state: &State) -> Self {
-        let g_inv = model.g_inv_diag(&state.xi1);
+        let (s_phi, c_phi) = crate::trig::sin_cos(state.xi1[0]);
+        let (s_theta, c_theta) = crate::trig::sin_cos(state.xi1[1]);
+        let c = (c_phi * c_theta).max(MIN_TILT_COSINE);
+        let g_inv = model.g_inv_diag_from_cosines(c);
+        let (dphi, dtheta, dh) = (state.xi2[0], state.xi2[1], state.xi2[3]);
+        let w =
+            model.vehicle().mass_kg * dh * (dphi * (s_phi / c_phi) + dtheta * (s_theta / c_theta))
+                / c;
         Self {
             g_inv,
             f: model.f(&state.xi2),
             p: a.component_mul(&(model.b_inv() * g_inv.component_mul(&state.xi2))),
+            dp_dxi1_xi2: a.component_mul(&(model.b_inv().column(3) * w)),
         }
     }
 }

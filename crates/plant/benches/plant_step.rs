@@ -23,10 +23,12 @@ fn paper_faults() -> FaultSchedule {
             phase_rad: 0.0,
         },
     };
+    // The paper's three faults, shifted so that the benched step (t = 0 … 1 ms) is in the
+    // middle of each 1 s ramp.
     FaultSchedule::new(vec![
-        off(0, 8.0, 1.0, 0.5, 2.0),
-        off(1, 12.0, 1.4715, 0.0, 0.0),
-        off(2, 16.0, 1.962, 0.0, 0.0),
+        off(0, -0.5, 1.0, 0.5, 2.0),
+        off(1, -0.4, 1.4715, 0.0, 0.0),
+        off(2, -0.6, 1.962, 0.0, 0.0),
     ])
 }
 
@@ -38,9 +40,13 @@ fn bench_step(c: &mut Criterion) {
     );
     let cmd = Vec4::new(4.8, 5.0, 4.9, 4.95);
 
-    let mut paper = PaperPlant::new(Model::paper(), initial, paper_faults());
+    let paper = PaperPlant::new(Model::paper(), initial, paper_faults());
     c.bench_function("PaperPlant RK4 step", |b| {
-        b.iter(|| paper.step(black_box(dt_s), black_box(&cmd)))
+        b.iter_batched_ref(
+            || paper.clone(),
+            |p| p.step(black_box(dt_s), black_box(&cmd)),
+            BatchSize::SmallInput,
+        )
     });
 
     let rigid0 = rigid_state(&initial, [0.0, 0.0], [0.0, 0.0]);
@@ -48,9 +54,13 @@ fn bench_step(c: &mut Criterion) {
         ground_contact: false,
         ..RigidBodyOptions::default()
     };
-    let mut rigid = RigidBody::new(Vehicle::paper(), rigid0, paper_faults(), options);
+    let rigid = RigidBody::new(Vehicle::paper(), rigid0, paper_faults(), options);
     c.bench_function("RigidBody RK4 step", |b| {
-        b.iter(|| rigid.step(black_box(dt_s), black_box(&cmd)))
+        b.iter_batched_ref(
+            || rigid.clone(),
+            |p| p.step(black_box(dt_s), black_box(&cmd)),
+            BatchSize::SmallInput,
+        )
     });
 
     let options = RigidBodyOptions {

@@ -7,6 +7,7 @@
 
 use dobc::Vec4;
 use dobc::kinematics::smoothstep5;
+use dobc::trig::SinCos;
 
 /// What a fault does to one motor.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,8 +49,11 @@ impl FaultEvent {
         if t_s < self.start_s || self.end_s.is_some_and(|e| t_s >= e) {
             return 0.0;
         }
-        if self.ramp_s > 0.0 {
-            smoothstep5((t_s - self.start_s) / self.ramp_s).0
+        // Past the ramp (the common case) skip the division: (t − start)/ramp ≥ 1 there, where
+        // smoothstep5 is exactly 1, so the result is the same.
+        let since = t_s - self.start_s;
+        if self.ramp_s > 0.0 && since < self.ramp_s {
+            smoothstep5(since / self.ramp_s).0
         } else {
             1.0
         }
@@ -81,6 +85,40 @@ impl FaultEvent {
             FaultKind::Total => force_cmd_n.max(0.0),
         };
         -loss * r
+    }
+
+    /// [`FaultEvent::delta_f_n`] at three times at once (an RK4 step's t, t + h/2, t + h): the
+    /// fluctuating term's `sin` is evaluated once, at the first time, and moved to the others
+    /// by the angle-addition identity ([`dobc::trig`], within 2 ε of libm).
+    pub fn delta_f_n_at(&self, t_s: [f64; 3], force_cmd_n: f64) -> [f64; 3] {
+        let [t0, t1, t2] = t_s;
+        let r = [self.ramp(t0), self.ramp(t1), self.ramp(t2)];
+        if r == [0.0; 3] {
+            return [0.0; 3];
+        }
+        let loss = match self.kind {
+            FaultKind::Offset {
+                bias_n,
+                amp_n,
+                omega_rad_s,
+                phase_rad,
+            } => {
+                if amp_n != 0.0 {
+                    let base = SinCos::of(omega_rad_s * (t0 - self.start_s) + phase_rad);
+                    [
+                        bias_n + amp_n * base.sin,
+                        bias_n + amp_n * base.sin_at_offset(omega_rad_s * (t1 - t0)),
+                        bias_n + amp_n * base.sin_at_offset(omega_rad_s * (t2 - t0)),
+                    ]
+                } else {
+                    [bias_n; 3]
+                }
+            }
+            FaultKind::Partial { fraction } => [fraction * force_cmd_n.max(0.0); 3],
+            FaultKind::Total => [force_cmd_n.max(0.0); 3],
+        };
+        let df = |i: usize| if r[i] == 0.0 { 0.0 } else { -loss[i] * r[i] };
+        [df(0), df(1), df(2)]
     }
 }
 
@@ -158,6 +196,23 @@ impl FaultSchedule {
             }
         }
         out.map(|f| f.max(0.0))
+    }
+
+    /// [`FaultSchedule::apply`] at three times at once with the same commands (an RK4 step's
+    /// stage times t, t + h/2, t + h): one pass over the events, one `sin` per fluctuating
+    /// fault ([`FaultEvent::delta_f_n_at`]).
+    pub fn apply_at(&self, t_s: [f64; 3], force_cmd_n: &Vec4) -> [Vec4; 3] {
+        let [mut a, mut b, mut c] = [*force_cmd_n; 3];
+        for e in &self.events {
+            if e.motor < 4 {
+                let [da, db, dc] = e.delta_f_n_at(t_s, force_cmd_n[e.motor]);
+                a[e.motor] += da;
+                b[e.motor] += db;
+                c[e.motor] += dc;
+            }
+        }
+        let clamp = |f: Vec4| Vec4::new(f[0].max(0.0), f[1].max(0.0), f[2].max(0.0), f[3].max(0.0));
+        [clamp(a), clamp(b), clamp(c)]
     }
 
     /// True ΔF at `t_s` given the commands, after clamping: `apply − F_cmd`.
@@ -268,5 +323,51 @@ mod tests {
             ..p
         };
         assert_eq!(t.delta_f_n(1.0, 5.0), -5.0);
+    }
+
+    proptest::proptest! {
+        /// One pass at three times equals three passes, for every kind, across onsets, ramp
+        /// ends and clearing. Motors 2-4 bit for bit; the fluctuating motor 1 to what the
+        /// different rounding allows: angle addition is within 2 ε of libm, and the two
+        /// evaluate the sine's argument ω (t − start) + phase differently, which alone moves
+        /// it by a few ulp of its size (|ω| (t + start) + |phase|), i.e. the sine by as much.
+        #[test]
+        fn apply_at_three_times_equals_three_applies(
+            t0 in 0.0f64..4.0,
+            h in 1e-4f64..2e-2,
+            start in 0.0f64..4.0,
+            ramp in proptest::prop_oneof![proptest::strategy::Just(0.0), 0.0f64..2.0],
+            end in proptest::option::of(0.0f64..5.0),
+            amp in -2.0f64..2.0,
+            omega in 0.0f64..40.0,
+            fraction in 0.0f64..1.0,
+            cmd in 0.0f64..9.0,
+        ) {
+            let kinds = [
+                FaultKind::Offset { bias_n: 1.0, amp_n: amp, omega_rad_s: omega, phase_rad: 0.3 },
+                FaultKind::Offset { bias_n: 1.5, amp_n: 0.0, omega_rad_s: 0.0, phase_rad: 0.0 },
+                FaultKind::Partial { fraction },
+                FaultKind::Total,
+            ];
+            let events = kinds
+                .iter()
+                .enumerate()
+                .map(|(i, &kind)| FaultEvent { motor: i, start_s: start, ramp_s: ramp, end_s: end, kind })
+                .chain([FaultEvent { motor: 7, start_s: 0.0, ramp_s: 0.0, end_s: None, kind: FaultKind::Total }])
+                .collect();
+            let s = FaultSchedule::new(events);
+            let cmd = Vec4::new(cmd, cmd + 0.5, cmd, cmd + 1.0);
+            let t = [t0, t0 + h / 2.0, t0 + h];
+            let at = s.apply_at(t, &cmd);
+            for i in 0..3 {
+                let one = s.apply(t[i], &cmd);
+                let arg = omega * (t[i] + start) + 0.3;
+                let tol = amp.abs() * f64::EPSILON * (2.0 + 4.0 * arg) + 4.0 * f64::EPSILON * (1.0 + cmd[0]);
+                proptest::prop_assert!((at[i] - one).amax() <= tol, "t = {}: {} vs {}", t[i], at[i], one);
+                proptest::prop_assert_eq!(at[i][1], one[1]);
+                proptest::prop_assert_eq!(at[i][2], one[2]);
+                proptest::prop_assert_eq!(at[i][3], one[3]);
+            }
+        }
     }
 }

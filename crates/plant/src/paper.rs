@@ -2,11 +2,14 @@
 
 use crate::{FaultSchedule, Plant, StepClock, Truth};
 use dobc::kinematics::rigid_state;
+use dobc::trig::SinCos;
 use dobc::{Model, State, Vec4};
 use nalgebra::Vector3;
 
 /// Eq. (7) integrated by classical RK4 with the command held over the step and the faults
-/// evaluated at the stage times t, t + dt/2, t + dt. No ground, no horizontal motion, no motor
+/// evaluated at the stage times t, t + dt/2, t + dt. `cos φ cos θ` at the stages comes from
+/// one `sin_cos` per angle at the step's start and the angle-addition identity
+/// ([`dobc::trig`]): the same values as libm's `cos` to within 2 ε. No ground, no horizontal motion, no motor
 /// dynamics: exactly what the paper simulates.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PaperPlant {
@@ -45,6 +48,37 @@ fn axpy(s: &State, k: &State, h: f64) -> State {
     }
 }
 
+/// sin and cos of φ and θ at the start of a step, from which `cos φ cos θ` at each RK4 stage
+/// (angles moved by `h · k.ξ1`) follows without another libm call ([`dobc::trig`]).
+struct StageTilt {
+    phi: SinCos,
+    theta: SinCos,
+}
+
+impl StageTilt {
+    fn at(s: &State) -> Self {
+        Self {
+            phi: SinCos::of(s.xi1[0]),
+            theta: SinCos::of(s.xi1[1]),
+        }
+    }
+
+    /// The derivative of eq. (7) at the stage `s + h k` (`k = None`: at `s`).
+    fn state_dot(&self, m: &Model, s: &State, k: Option<(&State, f64)>, wrench: &Vec4) -> State {
+        let (stage, cosines) = match k {
+            None => (*s, self.phi.cos * self.theta.cos),
+            Some((k, h)) => (
+                axpy(s, k, h),
+                self.phi.cos_at_offset(k.xi1[0] * h) * self.theta.cos_at_offset(k.xi1[1] * h),
+            ),
+        };
+        State {
+            xi1: stage.xi2,
+            xi2: m.xi2_dot_from_parts(&stage.xi2, cosines, wrench),
+        }
+    }
+}
+
 impl Plant for PaperPlant {
     fn truth(&self) -> Truth {
         let s = &self.state;
@@ -77,14 +111,15 @@ impl Plant for PaperPlant {
         let (t, s, h) = (self.clock.time_s(), self.state, dt_s);
         let t_next = self.clock.peek_after(h);
         // The faults at the three distinct stage times t, t + h/2, t + h, each evaluated once.
-        let f0 = self.faults.apply(t, &cmd);
-        let f_mid = self.faults.apply(t + h / 2.0, &cmd);
-        let f1 = self.faults.apply(t_next, &cmd);
+        let [f0, f_mid, f1] = self.faults.apply_at([t, t + h / 2.0, t_next], &cmd);
         let m = &self.model;
-        let k1 = m.state_dot(&s, &f0);
-        let k2 = m.state_dot(&axpy(&s, &k1, h / 2.0), &f_mid);
-        let k3 = m.state_dot(&axpy(&s, &k2, h / 2.0), &f_mid);
-        let k4 = m.state_dot(&axpy(&s, &k3, h), &f1);
+        let tilt = StageTilt::at(&s);
+        // One wrench B (F + ΔF) per distinct stage force: stages 2 and 3 share t + h/2.
+        let (w0, w_mid, w1) = (m.wrench(&f0), m.wrench(&f_mid), m.wrench(&f1));
+        let k1 = tilt.state_dot(m, &s, None, &w0);
+        let k2 = tilt.state_dot(m, &s, Some((&k1, h / 2.0)), &w_mid);
+        let k3 = tilt.state_dot(m, &s, Some((&k2, h / 2.0)), &w_mid);
+        let k4 = tilt.state_dot(m, &s, Some((&k3, h)), &w1);
         self.state = State {
             xi1: s.xi1 + (k1.xi1 + 2.0 * k2.xi1 + 2.0 * k3.xi1 + k4.xi1) * (h / 6.0),
             xi2: s.xi2 + (k1.xi2 + 2.0 * k2.xi2 + 2.0 * k3.xi2 + k4.xi2) * (h / 6.0),
