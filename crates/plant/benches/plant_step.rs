@@ -3,33 +3,30 @@
 //! step starts from the same airborne, slightly tilted state (a fresh clone per iteration,
 //! cloned outside the timing), so the numbers do not depend on where millions of open-loop
 //! steps would have taken the vehicle.
+#[path = "../tests/common/mod.rs"]
+#[allow(dead_code)] // the bench uses the faults, not the references
+mod common;
+
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use dobc::kinematics::rigid_state;
 use dobc::{Model, State, Vec4, Vehicle};
 use nalgebra::Vector3;
-use plant::{FaultEvent, FaultKind, FaultSchedule, PaperPlant, Plant, RigidBody, RigidBodyOptions};
+use plant::{FaultEvent, FaultSchedule, PaperPlant, Plant, RigidBody, RigidBodyOptions};
 use std::hint::black_box;
 
+/// The paper's three faults, each moved so that its 1 s ramp is half done at the benched step
+/// (t = 0 … 1 ms).
 fn paper_faults() -> FaultSchedule {
-    let off = |motor, start_s, bias_n, amp_n, omega_rad_s| FaultEvent {
-        motor,
-        start_s,
-        ramp_s: 1.0,
-        end_s: None,
-        kind: FaultKind::Offset {
-            bias_n,
-            amp_n,
-            omega_rad_s,
-            phase_rad: 0.0,
-        },
-    };
-    // The paper's three faults, shifted so that the benched step (t = 0 … 1 ms) is in the
-    // middle of each 1 s ramp.
-    FaultSchedule::new(vec![
-        off(0, -0.5, 1.0, 0.5, 2.0),
-        off(1, -0.4, 1.4715, 0.0, 0.0),
-        off(2, -0.6, 1.962, 0.0, 0.0),
-    ])
+    FaultSchedule::new(
+        common::paper_faults()
+            .events()
+            .iter()
+            .map(|e| FaultEvent {
+                start_s: -0.5,
+                ..*e
+            })
+            .collect(),
+    )
 }
 
 fn bench_step(c: &mut Criterion) {

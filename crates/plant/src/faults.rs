@@ -59,30 +59,36 @@ impl FaultEvent {
         }
     }
 
+    /// The loss before ramping, as a part that holds over a step (bias, or the fraction of
+    /// the held command) and the fluctuating sine, if any: (amplitude, ω, phase).
+    fn loss_terms(&self, force_cmd_n: f64) -> (f64, Option<(f64, f64, f64)>) {
+        match self.kind {
+            // A constant offset (amp_n = 0, the paper's motors 2 and 3) has no sine to evaluate.
+            FaultKind::Offset {
+                bias_n,
+                amp_n,
+                omega_rad_s,
+                phase_rad,
+            } => (
+                bias_n,
+                (amp_n != 0.0).then_some((amp_n, omega_rad_s, phase_rad)),
+            ),
+            FaultKind::Partial { fraction } => (fraction * force_cmd_n.max(0.0), None),
+            FaultKind::Total => (force_cmd_n.max(0.0), None),
+        }
+    }
+
     /// ΔF of this event alone at `t_s` for command `force_cmd_n` of its motor (before clamping).
     pub fn delta_f_n(&self, t_s: f64, force_cmd_n: f64) -> f64 {
         let r = self.ramp(t_s);
         if r == 0.0 {
             return 0.0;
         }
-        let loss = match self.kind {
-            FaultKind::Offset {
-                bias_n,
-                amp_n,
-                omega_rad_s,
-                phase_rad,
-            } => {
-                // A constant offset (amp_n = 0, the paper's motors 2 and 3) skips the sine:
-                // the same value, a third of the cost of a step's fault evaluation.
-                let wave = if amp_n != 0.0 {
-                    amp_n * (omega_rad_s * (t_s - self.start_s) + phase_rad).sin()
-                } else {
-                    0.0
-                };
-                bias_n + wave
+        let loss = match self.loss_terms(force_cmd_n) {
+            (held, Some((amp, omega, phase))) => {
+                held + amp * (omega * (t_s - self.start_s) + phase).sin()
             }
-            FaultKind::Partial { fraction } => fraction * force_cmd_n.max(0.0),
-            FaultKind::Total => force_cmd_n.max(0.0),
+            (held, None) => held,
         };
         -loss * r
     }
@@ -96,26 +102,16 @@ impl FaultEvent {
         if r == [0.0; 3] {
             return [0.0; 3];
         }
-        let loss = match self.kind {
-            FaultKind::Offset {
-                bias_n,
-                amp_n,
-                omega_rad_s,
-                phase_rad,
-            } => {
-                if amp_n != 0.0 {
-                    let base = SinCos::of(omega_rad_s * (t0 - self.start_s) + phase_rad);
-                    [
-                        bias_n + amp_n * base.sin,
-                        bias_n + amp_n * base.sin_at_offset(omega_rad_s * (t1 - t0)),
-                        bias_n + amp_n * base.sin_at_offset(omega_rad_s * (t2 - t0)),
-                    ]
-                } else {
-                    [bias_n; 3]
-                }
+        let loss = match self.loss_terms(force_cmd_n) {
+            (held, Some((amp, omega, phase))) => {
+                let base = SinCos::of(omega * (t0 - self.start_s) + phase);
+                [
+                    held + amp * base.sin,
+                    held + amp * base.sin_at_offset(omega * (t1 - t0)),
+                    held + amp * base.sin_at_offset(omega * (t2 - t0)),
+                ]
             }
-            FaultKind::Partial { fraction } => [fraction * force_cmd_n.max(0.0); 3],
-            FaultKind::Total => [force_cmd_n.max(0.0); 3],
+            (held, None) => [held; 3],
         };
         let df = |i: usize| if r[i] == 0.0 { 0.0 } else { -loss[i] * r[i] };
         [df(0), df(1), df(2)]
