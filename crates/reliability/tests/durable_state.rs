@@ -59,7 +59,7 @@ fn sigkill_while_parameters_are_being_written_never_leaves_a_torn_or_invalid_fil
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
     let mut k: u32 = 0; // PARAM_SETs sent so far
     let mut acked: Option<u32> = None; // the last one answered (persisted before the answer)
-    let mut kills_mid_write = 0;
+    let mut kills_mid_write = 0; // rounds whose kill left the autopilot's temporary
     for round in 0..rounds {
         let mut gcs = GroundStation::bind();
         let mut ap =
@@ -101,6 +101,7 @@ fn sigkill_while_parameters_are_being_written_never_leaves_a_torn_or_invalid_fil
             k += 1;
             std::thread::sleep(Duration::from_micros(300));
         }
+        let ap_pid = ap.pid();
         ap.signal("KILL");
         assert!(ap.wait_exit(Duration::from_secs(5)).is_some());
         // Answers that made it out are persisted (the file is written before PARAM_VALUE).
@@ -115,23 +116,70 @@ fn sigkill_while_parameters_are_being_written_never_leaves_a_torn_or_invalid_fil
                 acked = Some(acked.map_or(j, |a| a.max(j)));
             }
         }
-        let leftovers = std::fs::read_dir(dir.path())
-            .unwrap()
-            .filter_map(Result::ok)
-            .filter(|e| {
-                e.file_name()
-                    .to_string_lossy()
-                    .starts_with(".params.txt.tmp")
-            })
+        // A kill between write and rename leaves this autopilot's temporary; the next one
+        // removes it (a dead PID's) before its first write, so they never pile up.
+        let leftovers = temporaries(dir.path());
+        assert!(
+            leftovers.len() <= 1,
+            "round {round}: temporaries accumulate: {leftovers:?}"
+        );
+        kills_mid_write += leftovers
+            .iter()
+            .filter(|t| t.ends_with(&format!("tmp{}", ap_pid)))
             .count();
-        kills_mid_write = kills_mid_write.max(leftovers);
     }
+    // One more autopilot, one acknowledged write: the last kill's temporary is gone too.
+    let mut gcs = GroundStation::bind();
+    let mut ap = autopilot_without_plant(dir.path(), "autopilot-last", &gcs, &params);
+    assert!(
+        gcs.wait_vehicle(Duration::from_secs(20)),
+        "{}",
+        ap.log_text()
+    );
+    gcs.param_set("COM_DL_LOSS_T", 12.5);
+    assert!(
+        gcs.wait_for(
+            Duration::from_secs(5),
+            |m| matches!(m, MavMessage::PARAM_VALUE(p) if p.param_value == 12.5)
+        )
+        .is_some(),
+        "the last write was not answered:\n{}",
+        ap.log_text()
+    );
+    let left = temporaries(dir.path());
+    ap.kill();
     eprintln!(
         "{rounds} SIGKILLs during {k} parameter writes: every restart loaded a whole file; \
-         {kills_mid_write} temporary file(s) left by kills mid-write"
+         {kills_mid_write} kills left a temporary file, at most 1 at a time, {} after a last write",
+        left.len()
     );
     assert!(k > u32::try_from(rounds).unwrap() * 5, "only {k} writes");
     assert!(acked.is_some(), "no write was ever answered");
+    // Felt: kills did land between write and rename (measured: 16 of 25 before the clean-up).
+    assert!(
+        kills_mid_write > 0,
+        "no kill landed mid-write: the clean-up was not exercised"
+    );
+    assert_eq!(
+        left,
+        Vec::<String>::new(),
+        "temporaries left after a clean write"
+    );
+    let text = std::fs::read_to_string(&params).unwrap();
+    assert_eq!(
+        ParamStore::from_text(&text).unwrap().0.get("COM_DL_LOSS_T"),
+        Some(12.5)
+    );
+}
+
+/// The parameter-file temporaries (`.params.txt.tmpPID`) in `dir`.
+fn temporaries(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(Result::ok)
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(".params.txt.tmp"))
+        .collect()
 }
 
 /// A tlog's records (8-byte big-endian µs timestamp, then one frame) up to the first that is
