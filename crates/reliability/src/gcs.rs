@@ -5,8 +5,8 @@
 use link::frame::{Encoder, Parsed, parse_frame};
 use link::gcs::signing::{LinkSigning, Verdict};
 use link::mavlink::dialects::common::{
-    COMMAND_LONG_DATA, MavCmd, MavMessage, MavParamType, MavResult, PARAM_REQUEST_LIST_DATA,
-    PARAM_SET_DATA,
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavCmd, MavMessage, MavParamType, MavResult,
+    PARAM_REQUEST_LIST_DATA, PARAM_SET_DATA,
 };
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
@@ -15,6 +15,11 @@ use std::time::{Duration, Instant};
 pub const GCS_SYSTEM_ID: u8 = 255;
 /// Its component id (`MAV_COMP_ID_MISSIONPLANNER`).
 pub const GCS_COMPONENT_ID: u8 = 190;
+
+/// `MAV_CMD_COMPONENT_ARM_DISARM` parameters that arm.
+pub const ARM: [f32; 7] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+/// `MAV_CMD_COMPONENT_ARM_DISARM` parameters that disarm.
+pub const DISARM: [f32; 7] = [0.0; 7];
 
 /// One received message.
 #[derive(Debug, Clone)]
@@ -134,6 +139,18 @@ impl GroundStation {
         self.wait_for(timeout, |_| true).is_some()
     }
 
+    /// The next `HEARTBEAT` from the vehicle; panics if none comes within 3 s (it sends one a
+    /// second).
+    pub fn next_heartbeat(&mut self) -> HEARTBEAT_DATA {
+        let r = self.wait_for(Duration::from_secs(3), |m| {
+            matches!(m, MavMessage::HEARTBEAT(_))
+        });
+        match r.map(|r| r.message) {
+            Some(MavMessage::HEARTBEAT(hb)) => hb,
+            _ => panic!("no HEARTBEAT within 3 s"),
+        }
+    }
+
     /// Sends one message to the vehicle.
     pub fn send(&mut self, message: &MavMessage) {
         let mut out = Vec::new();
@@ -153,9 +170,7 @@ impl GroundStation {
 
     /// A ground station's `HEARTBEAT` (keeps the GCS link alive for the autopilot).
     pub fn send_heartbeat(&mut self) {
-        use link::mavlink::dialects::common::{
-            HEARTBEAT_DATA, MavAutopilot, MavModeFlag, MavState, MavType,
-        };
+        use link::mavlink::dialects::common::{MavAutopilot, MavModeFlag, MavState, MavType};
         self.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
             custom_mode: 0,
             mavtype: MavType::MAV_TYPE_GCS,
@@ -199,6 +214,18 @@ impl GroundStation {
             MavMessage::COMMAND_ACK(a) => Some(a.result),
             _ => None,
         })
+    }
+
+    /// Sends `command` and asserts it is accepted within 3 s (the panic shows the status
+    /// texts received).
+    pub fn accept(&mut self, command: MavCmd, params: [f32; 7]) {
+        let r = self.command_ack(command, params, Duration::from_secs(3));
+        assert_eq!(
+            r,
+            Some(MavResult::MAV_RESULT_ACCEPTED),
+            "{command:?}: {:?}",
+            self.status_texts()
+        );
     }
 
     /// A `PARAM_SET` of `name` to `value`.
@@ -266,6 +293,24 @@ impl GroundStation {
             .filter(|r| matches!(r.message, MavMessage::HEARTBEAT(_)))
             .map(|r| r.at)
             .collect()
+    }
+
+    /// The largest value of the `NAMED_VALUE_INT` called `name` among the messages received
+    /// from index `from` on.
+    pub fn named_int_max(&self, from: usize, name: &str) -> Option<i32> {
+        self.received[from..]
+            .iter()
+            .filter_map(|r| match &r.message {
+                MavMessage::NAMED_VALUE_INT(v)
+                    if v.name
+                        .to_str()
+                        .is_ok_and(|s| s.trim_end_matches('\0') == name) =>
+                {
+                    Some(v.value)
+                }
+                _ => None,
+            })
+            .max()
     }
 
     /// Drops the record (keeps the vehicle address).

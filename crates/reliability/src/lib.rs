@@ -12,12 +12,14 @@
 //! - [`hostile`]: the message-handling path fed with arbitrary bytes (the fuzz target in
 //!   `fuzz/`, the deterministic proptest in CI, the flood test).
 //! - [`scenarios`]: scenario files the tests fly.
+//! - [`vehicle`]: the serving plant and the autopilot on the ground most tests start.
 
 pub mod gcs;
 pub mod hostile;
 pub mod logs;
 pub mod procs;
 pub mod scenarios;
+pub mod vehicle;
 
 /// True when the long variants are asked for (`FTQUAD_SLOW=1`, see `scripts/test`).
 pub fn slow() -> bool {

@@ -128,6 +128,28 @@ impl Proc {
         }
     }
 
+    /// Stops it with SIGINT and asserts it exits 0 within 10 s (the panic shows its log).
+    pub fn interrupt(&mut self) {
+        self.signal("INT");
+        let status = self.wait_exit(Duration::from_secs(10));
+        assert!(
+            status.is_some_and(|s| s.success()),
+            "{} after SIGINT: {status:?}\n{}",
+            self.name,
+            self.log_text()
+        );
+    }
+
+    /// The last line of its stderr containing `needle`, or "" if none does.
+    pub fn last_log_line(&self, needle: &str) -> String {
+        self.log_text()
+            .lines()
+            .rev()
+            .find(|l| l.contains(needle))
+            .unwrap_or("")
+            .to_string()
+    }
+
     /// Its stderr so far.
     pub fn log_text(&self) -> String {
         std::fs::read_to_string(&self.log).unwrap_or_default()

@@ -11,6 +11,7 @@ use reliability::gcs::GroundStation;
 use reliability::logs::{Log, first_not_k_dt, torn_tail};
 use reliability::procs::{Proc, start_autopilot, start_plant};
 use reliability::scenarios;
+use reliability::vehicle::ground_autopilot;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -23,26 +24,11 @@ fn s(v: &str) -> String {
 fn autopilot_without_plant(dir: &Path, name: &str, gcs: &GroundStation, params: &Path) -> Proc {
     // A sim-link port nobody listens on.
     let nobody = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-    let port = nobody.local_addr().unwrap().port();
+    let nobody_addr = nobody.local_addr().unwrap();
     drop(nobody);
-    start_autopilot(
-        dir,
-        name,
-        &[
-            s("--sim"),
-            format!("udpout:127.0.0.1:{port}"),
-            s("--scenario"),
-            scenarios::interactive().display().to_string(),
-            s("--ground"),
-            s("--gcs"),
-            gcs.url(),
-            s("--params"),
-            params.display().to_string(),
-            s("--sim-timeout"),
-            s("600"),
-        ],
-    )
-    .unwrap()
+    let scenario = scenarios::interactive();
+    let extra = [s("--sim-timeout"), s("600")];
+    ground_autopilot(dir, name, nobody_addr, &scenario, gcs, params, &extra)
 }
 
 /// The value written by the k-th `PARAM_SET` of the test.

@@ -6,15 +6,12 @@
 
 use fcs::params::ParamStore;
 use link::mavlink::dialects::common::*;
-use reliability::gcs::{GroundStation, is_text, status_text};
-use reliability::procs::{Proc, start_autopilot, start_plant};
+use reliability::gcs::{ARM, GroundStation, is_text, status_text};
+use reliability::procs::Proc;
 use reliability::scenarios;
+use reliability::vehicle::{Pace, ground_autopilot, serving_plant, wait_up};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-
-fn s(v: &str) -> String {
-    v.to_string()
-}
 
 /// A parameter file with `values` over the defaults.
 fn params_file(dir: &Path, values: &[(&str, f32)]) -> PathBuf {
@@ -29,76 +26,25 @@ fn params_file(dir: &Path, values: &[(&str, f32)]) -> PathBuf {
     path
 }
 
-/// plant-sim (lockstep at `speed`) and an autopilot on the ground flying `scenario`, talking to
-/// `gcs`, with the parameter file `params`.
+/// plant-sim (lockstep at `speed` times real time) and an autopilot on the ground flying
+/// `scenario`, talking to `gcs`, with the parameter file `params`.
 fn vehicle(
     dir: &Path,
     scenario: &Path,
     params: &Path,
     gcs: &GroundStation,
-    speed: &str,
+    speed: f64,
 ) -> (Proc, Proc) {
-    let (plant, addr) = start_plant(
-        dir,
-        "plant",
-        &[
-            s("--sim"),
-            s("udpin:127.0.0.1:0"),
-            s("--scenario"),
-            scenario.display().to_string(),
-            s("--serve"),
-            s("--speed"),
-            s(speed),
-            s("--peer-timeout"),
-            s("0"),
-        ],
-    )
-    .unwrap();
-    let ap = start_autopilot(
-        dir,
-        "autopilot",
-        &[
-            s("--sim"),
-            format!("udpout:{addr}"),
-            s("--scenario"),
-            scenario.display().to_string(),
-            s("--ground"),
-            s("--gcs"),
-            gcs.url(),
-            s("--params"),
-            params.display().to_string(),
-            s("--sim-timeout"),
-            s("60"),
-        ],
-    )
-    .unwrap();
+    let (plant, addr) = serving_plant(dir, scenario, Pace::Lockstep(speed), &[]);
+    let extra = ["--sim-timeout", "60"].map(String::from);
+    let ap = ground_autopilot(dir, "autopilot", addr, scenario, gcs, params, &extra);
     (plant, ap)
 }
 
 fn ready(gcs: &mut GroundStation, ap: &Proc) {
-    assert!(
-        gcs.wait_vehicle(Duration::from_secs(20)),
-        "no telemetry:\n{}",
-        ap.log_text()
-    );
-    let up = gcs.wait_for(Duration::from_secs(20), |m| {
-        matches!(m, MavMessage::SYS_STATUS(s) if s.onboard_control_sensors_health.bits() & 1 == 1)
-    });
-    assert!(up.is_some(), "vehicle not up:\n{}", ap.log_text());
+    wait_up(gcs, ap);
     gcs.send_heartbeat();
 }
-
-fn ok(gcs: &mut GroundStation, cmd: MavCmd, p: [f32; 7]) {
-    let r = gcs.command_ack(cmd, p, Duration::from_secs(3));
-    assert_eq!(
-        r,
-        Some(MavResult::MAV_RESULT_ACCEPTED),
-        "{cmd:?}: {:?}",
-        gcs.status_texts()
-    );
-}
-
-const ARM: [f32; 7] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
 
 /// Waits for a message satisfying `f`, sending a heartbeat every half second meanwhile (the
 /// ground station stays alive for the GCS-loss failsafe).
@@ -118,9 +64,8 @@ fn wait_alive(
 }
 
 fn takeoff(gcs: &mut GroundStation, ap: &Proc, alt_m: f32) {
-    ok(gcs, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
-    ok(
-        gcs,
+    gcs.accept(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+    gcs.accept(
         MavCmd::MAV_CMD_NAV_TAKEOFF,
         [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, alt_m],
     );
@@ -222,12 +167,11 @@ fn offboard_stream_lost_falls_back_to_hold_within_half_a_second() {
     let dir = tempfile::tempdir().unwrap();
     let params = params_file(dir.path(), &[]);
     let mut gcs = GroundStation::bind();
-    let (_plant, ap) = vehicle(dir.path(), &scenarios::interactive(), &params, &gcs, "1");
+    let (_plant, ap) = vehicle(dir.path(), &scenarios::interactive(), &params, &gcs, 1.0);
     ready(&mut gcs, &ap);
     takeoff(&mut gcs, &ap, 2.5);
     stream(&mut gcs, 3.0, Duration::from_millis(500));
-    ok(
-        &mut gcs,
+    gcs.accept(
         MavCmd::MAV_CMD_DO_SET_MODE,
         [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     );
@@ -288,7 +232,7 @@ fn all_gcs_links_silent_for_com_dl_loss_t_lands_as_nav_dll_act_says() {
     let dir = tempfile::tempdir().unwrap();
     let params = params_file(dir.path(), &[("COM_DL_LOSS_T", 2.0), ("NAV_DLL_ACT", 3.0)]);
     let mut gcs = GroundStation::bind();
-    let (_plant, ap) = vehicle(dir.path(), &scenarios::interactive(), &params, &gcs, "1");
+    let (_plant, ap) = vehicle(dir.path(), &scenarios::interactive(), &params, &gcs, 1.0);
     ready(&mut gcs, &ap);
     takeoff(&mut gcs, &ap, 2.5);
     gcs.send_heartbeat();
@@ -350,11 +294,10 @@ fn mission_scenario(dir: &Path, h_m: f64, roll_rad: f64) -> PathBuf {
 /// Arms, flies AUTO.MISSION, and waits for the envelope failsafe's text.
 fn envelope(dir: &Path, scenario: &Path, params: &Path) -> (GroundStation, Proc, Proc, String) {
     let mut gcs = GroundStation::bind();
-    let (plant, ap) = vehicle(dir, scenario, params, &gcs, "2");
+    let (plant, ap) = vehicle(dir, scenario, params, &gcs, 2.0);
     ready(&mut gcs, &ap);
-    ok(&mut gcs, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
-    ok(
-        &mut gcs,
+    gcs.accept(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+    gcs.accept(
         MavCmd::MAV_CMD_DO_SET_MODE,
         [1.0, 4.0, 4.0, 0.0, 0.0, 0.0, 0.0],
     );

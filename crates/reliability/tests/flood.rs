@@ -4,11 +4,12 @@
 //! counted and reported (log and telemetry). 100 000 datagrams in CI; 1 000 000 with
 //! `FTQUAD_SLOW=1`.
 
-use link::mavlink::dialects::common::{MavCmd, MavMessage, MavResult};
-use reliability::gcs::{GroundStation, is_text};
+use link::mavlink::dialects::common::{MavCmd, MavMessage};
+use reliability::gcs::{ARM, GroundStation, is_text};
 use reliability::hostile::{Generator, Kind};
-use reliability::procs::{Proc, start_autopilot, start_plant};
+use reliability::procs::Proc;
 use reliability::scenarios;
+use reliability::vehicle::{Pace, ground_autopilot, serving_plant, wait_up};
 use std::collections::HashMap;
 use std::net::{SocketAddr, UdpSocket};
 use std::path::Path;
@@ -16,83 +17,30 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-fn s(v: &str) -> String {
-    v.to_string()
-}
-
-/// The vehicle of `sil up`, flown by `gcs`, with `extra` autopilot arguments.
-pub fn start_vehicle(dir: &Path, gcs: &GroundStation, extra: &[String]) -> (Proc, Proc) {
-    let (plant, addr) = start_plant(
-        dir,
-        "plant",
-        &[
-            s("--sim"),
-            s("udpin:127.0.0.1:0"),
-            s("--scenario"),
-            scenarios::interactive().display().to_string(),
-            s("--serve"),
-            s("--speed"),
-            s("1"),
-            s("--peer-timeout"),
-            s("0"),
-        ],
-    )
-    .unwrap();
-    let mut args = vec![
-        s("--sim"),
-        format!("udpout:{addr}"),
-        s("--scenario"),
-        scenarios::interactive().display().to_string(),
-        s("--ground"),
-        s("--gcs"),
-        gcs.url(),
-        s("--params"),
-        dir.join("params.txt").display().to_string(),
-        s("--log-dir"),
-        dir.join("logs").display().to_string(),
-        s("--sim-timeout"),
-        s("60"),
-    ];
-    args.extend_from_slice(extra);
-    let ap = start_autopilot(dir, "autopilot", &args).unwrap();
+/// The vehicle of `sil up` (paced at real time), flown by `gcs`.
+fn start_vehicle(dir: &Path, gcs: &GroundStation) -> (Proc, Proc) {
+    let scenario = scenarios::interactive();
+    let (plant, addr) = serving_plant(dir, &scenario, Pace::Lockstep(1.0), &[]);
+    let extra = [
+        "--log-dir",
+        &dir.join("logs").display().to_string(),
+        "--sim-timeout",
+        "60",
+    ]
+    .map(String::from);
+    let params = dir.join("params.txt");
+    let ap = ground_autopilot(dir, "autopilot", addr, &scenario, gcs, &params, &extra);
     (plant, ap)
 }
 
-const ARM: [f32; 7] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-
 /// Arms and takes off to `alt_m`; waits until it holds there (ALTCTL after "takeoff complete").
-pub fn take_off(gcs: &mut GroundStation, ap: &Proc, alt_m: f32) {
-    assert!(
-        gcs.wait_vehicle(Duration::from_secs(20)),
-        "no telemetry:\n{}",
-        ap.log_text()
-    );
-    let up = gcs.wait_for(Duration::from_secs(20), |m| {
-        matches!(m, MavMessage::SYS_STATUS(s) if s.onboard_control_sensors_health.bits() & 1 == 1)
-    });
-    assert!(up.is_some(), "vehicle not up:\n{}", ap.log_text());
+fn take_off(gcs: &mut GroundStation, ap: &Proc, alt_m: f32) {
+    wait_up(gcs, ap);
     gcs.send_heartbeat();
-    let r = gcs.command_ack(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        ARM,
-        Duration::from_secs(3),
-    );
-    assert_eq!(
-        r,
-        Some(MavResult::MAV_RESULT_ACCEPTED),
-        "{:?}",
-        gcs.status_texts()
-    );
-    let r = gcs.command_ack(
+    gcs.accept(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+    gcs.accept(
         MavCmd::MAV_CMD_NAV_TAKEOFF,
         [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, alt_m],
-        Duration::from_secs(3),
-    );
-    assert_eq!(
-        r,
-        Some(MavResult::MAV_RESULT_ACCEPTED),
-        "{:?}",
-        gcs.status_texts()
     );
     let done = gcs.wait_for(Duration::from_secs(40), |m| is_text(m, "takeoff complete"));
     assert!(
@@ -135,7 +83,7 @@ fn a_hovering_vehicle_shrugs_off_a_flood_of_hostile_datagrams() {
     let batch_period = Duration::from_millis(10);
     let dir = tempfile::tempdir().unwrap();
     let mut gcs = GroundStation::bind();
-    let (mut plant, mut ap) = start_vehicle(dir.path(), &gcs, &[]);
+    let (mut plant, mut ap) = start_vehicle(dir.path(), &gcs);
     take_off(&mut gcs, &ap, 2.5);
     let params = gcs
         .param_list(Duration::from_secs(5))
@@ -143,16 +91,9 @@ fn a_hovering_vehicle_shrugs_off_a_flood_of_hostile_datagrams() {
 
     // A 30 % loss on motor 2 as the flood starts: the controller has to work (estimate and
     // cancel it) while the datagrams pour in.
-    let r = gcs.command_ack(
+    gcs.accept(
         MavCmd::MAV_CMD_INJECT_FAILURE,
         [101.0, 5.0, 2.0, 0.3, 0.0, 0.0, 0.0],
-        Duration::from_secs(3),
-    );
-    assert_eq!(
-        r,
-        Some(MavResult::MAV_RESULT_ACCEPTED),
-        "{:?}",
-        gcs.status_texts()
     );
     let vehicle: SocketAddr = gcs.vehicle.unwrap();
     let stop = Arc::new(AtomicBool::new(false));
@@ -234,51 +175,17 @@ fn a_hovering_vehicle_shrugs_off_a_flood_of_hostile_datagrams() {
     let alt_err = alt.iter().map(|h| (h - 2.5).abs()).fold(0.0, f64::max);
     let tilt_max = tilt.iter().copied().fold(0.0, f64::max);
     // Reported: the counters in telemetry and a STATUSTEXT.
-    let named = |name: &str| {
-        gcs.received[from..]
-            .iter()
-            .filter_map(|r| match &r.message {
-                MavMessage::NAMED_VALUE_INT(v)
-                    if v.name
-                        .to_str()
-                        .is_ok_and(|s| s.trim_end_matches('\0') == name) =>
-                {
-                    Some(v.value)
-                }
-                _ => None,
-            })
-            .max()
-            .unwrap_or(0)
-    };
+    let named = |name: &str| gcs.named_int_max(from, name).unwrap_or(0);
     let (drop, refused, notus) = (named("RX_DROP"), named("RX_REFUSED"), named("RX_NOTUS"));
     let texts: Vec<String> = gcs.status_texts().into_iter().map(|t| t.1).collect();
     let after = gcs
         .param_list(Duration::from_secs(5))
         .expect("parameter list after");
     // Still armed in ALTCTL.
-    let hb = gcs
-        .wait_for(Duration::from_secs(3), |m| {
-            matches!(m, MavMessage::HEARTBEAT(_))
-        })
-        .unwrap();
-    let MavMessage::HEARTBEAT(hb) = hb.message else {
-        unreachable!()
-    };
-    ap.signal("INT");
-    assert!(
-        ap.wait_exit(Duration::from_secs(10))
-            .is_some_and(|s| s.success()),
-        "{}",
-        ap.log_text()
-    );
+    let hb = gcs.next_heartbeat();
+    ap.interrupt();
     plant.kill();
-    let log = ap.log_text();
-    let summary = log
-        .lines()
-        .rev()
-        .find(|l| l.contains("GCS links rx:"))
-        .unwrap_or("")
-        .to_string();
+    let summary = ap.last_log_line("GCS links rx:");
     let received: u64 = summary
         .split("rx: ")
         .nth(1)

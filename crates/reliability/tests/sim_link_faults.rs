@@ -6,10 +6,11 @@
 
 use link::mavlink::dialects::common::{MavCmd, MavMessage, MavResult};
 use netem::{Config, Impairment, Proxy};
-use reliability::gcs::{GroundStation, is_text};
+use reliability::gcs::{ARM, DISARM, GroundStation, is_text};
 use reliability::logs::{Log, first_not_k_dt};
 use reliability::procs::{Proc, num, start_autopilot, start_plant, summary, wait_until};
 use reliability::scenarios;
+use reliability::vehicle::{Pace, ground_autopilot, serving_plant, wait_up};
 use std::net::SocketAddr;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -61,6 +62,22 @@ fn hover_errors(truth: &Log, settle_s: f64) -> (f64, f64, usize) {
     (e_h, tilt, n)
 }
 
+/// The arguments of a real-time autopilot without GCS links flying `scenario` with the plant
+/// at `plant`, giving up after `sim_timeout_s` without state.
+fn realtime_autopilot_args(plant: SocketAddr, scenario: &Path, sim_timeout_s: &str) -> Vec<String> {
+    vec![
+        s("--sim"),
+        format!("udpout:{plant}"),
+        s("--realtime"),
+        s("--scenario"),
+        path(scenario),
+        s("--gcs"),
+        s("none"),
+        s("--sim-timeout"),
+        s(sim_timeout_s),
+    ]
+}
+
 /// Flies the hover in real time for `duration_s`, through `imp` when given. Returns the truth
 /// log, the proxy's counters and the autopilot's summary.
 fn realtime_hover(
@@ -90,24 +107,9 @@ fn realtime_hover(
     let px = imp.map(|i| proxy(addr, i, 11));
     let to = px.as_ref().map_or(addr, Proxy::local_addr);
     let ap_summary = dir.join(format!("{name}-autopilot.json"));
-    let mut ap = start_autopilot(
-        dir,
-        &format!("{name}-autopilot"),
-        &[
-            s("--sim"),
-            format!("udpout:{to}"),
-            s("--realtime"),
-            s("--scenario"),
-            path(&scenario),
-            s("--gcs"),
-            s("none"),
-            s("--sim-timeout"),
-            s("2"),
-            s("--summary"),
-            path(&ap_summary),
-        ],
-    )
-    .unwrap();
+    let mut ap_args = realtime_autopilot_args(to, &scenario, "2");
+    ap_args.extend([s("--summary"), path(&ap_summary)]);
+    let mut ap = start_autopilot(dir, &format!("{name}-autopilot"), &ap_args).unwrap();
     let wall = Duration::from_secs_f64(duration_s + 20.0);
     finished(&mut plant, wall);
     finished(&mut ap, Duration::from_secs(10));
@@ -284,45 +286,29 @@ struct Vehicle {
 }
 
 fn ground_vehicle(dir: &Path, realtime: bool, extra_plant: &[String]) -> Vehicle {
-    let mut plant_args = vec![
-        s("--sim"),
-        s("udpin:127.0.0.1:0"),
-        s("--scenario"),
-        path(&scenarios::interactive()),
-        s("--serve"),
-        s("--peer-timeout"),
-        s("0"),
-    ];
-    plant_args.push(s(if realtime { "--realtime" } else { "--speed" }));
-    if !realtime {
-        plant_args.push(s("1"));
-    }
-    plant_args.extend_from_slice(extra_plant);
-    let (plant, plant_addr) = start_plant(dir, "plant", &plant_args).unwrap();
+    let scenario = scenarios::interactive();
+    let pace = if realtime {
+        Pace::RealTime
+    } else {
+        Pace::Lockstep(1.0)
+    };
+    let (plant, plant_addr) = serving_plant(dir, &scenario, pace, extra_plant);
     let mut gcs = GroundStation::bind();
-    let mut ap_args = vec![
-        s("--sim"),
-        format!("udpout:{plant_addr}"),
-        s("--scenario"),
-        path(&scenarios::interactive()),
-        s("--ground"),
-        s("--gcs"),
-        gcs.url(),
-        s("--params"),
-        path(&dir.join("params.txt")),
-        s("--sim-timeout"),
-        s("30"),
-    ];
+    let mut ap_args = vec![s("--sim-timeout"), s("30")];
     if realtime {
         ap_args.push(s("--realtime"));
     }
-    let autopilot = start_autopilot(dir, "autopilot", &ap_args).unwrap();
-    assert!(gcs.wait_vehicle(Duration::from_secs(20)), "no telemetry");
-    // Up once the state flows (SYS_STATUS: sensors healthy).
-    let up = gcs.wait_for(Duration::from_secs(20), |m| {
-        matches!(m, MavMessage::SYS_STATUS(s) if s.onboard_control_sensors_health.bits() & 1 == 1)
-    });
-    assert!(up.is_some(), "vehicle not up:\n{}", autopilot.log_text());
+    let params = dir.join("params.txt");
+    let autopilot = ground_autopilot(
+        dir,
+        "autopilot",
+        plant_addr,
+        &scenario,
+        &gcs,
+        &params,
+        &ap_args,
+    );
+    wait_up(&mut gcs, &autopilot);
     Vehicle {
         plant,
         autopilot,
@@ -330,9 +316,6 @@ fn ground_vehicle(dir: &Path, realtime: bool, extra_plant: &[String]) -> Vehicle
         plant_addr,
     }
 }
-
-const ARM: [f32; 7] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-const DISARM: [f32; 7] = [0.0; 7];
 
 /// Stops the plant (SIGSTOP: alive but silent, like a stalled simulator), measures when the
 /// loss is reported, checks arming is refused, resumes it and checks arming works again.
@@ -391,23 +374,8 @@ fn silent_plant_is_detected(realtime: bool) -> Duration {
         "{}",
         v.autopilot.log_text()
     );
-    let r = v.gcs.command_ack(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        ARM,
-        Duration::from_secs(3),
-    );
-    assert_eq!(
-        r,
-        Some(MavResult::MAV_RESULT_ACCEPTED),
-        "{:?}",
-        v.gcs.status_texts()
-    );
-    let r = v.gcs.command_ack(
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        DISARM,
-        Duration::from_secs(3),
-    );
-    assert_eq!(r, Some(MavResult::MAV_RESULT_ACCEPTED));
+    v.gcs.accept(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+    v.gcs.accept(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, DISARM);
     let log = v.autopilot.log_text();
     assert!(
         log.contains("sim link lost: no state from the plant for"),
@@ -426,22 +394,18 @@ const DETECTION_BOUND: Duration = Duration::from_millis(150);
 
 #[test]
 fn a_silent_plant_is_reported_within_com_sim_loss_t_and_arming_is_refused_lockstep() {
-    let d = silent_plant_is_detected(false);
-    eprintln!(
-        "lockstep: silent plant reported at the ground {:.1} ms after it stopped",
-        d.as_secs_f64() * 1e3
-    );
-    assert!(
-        d >= Duration::from_millis(60) && d <= DETECTION_BOUND,
-        "{d:?}"
-    );
+    silent_plant_is_reported_within_the_bound(false, "lockstep");
 }
 
 #[test]
 fn a_silent_plant_is_reported_within_com_sim_loss_t_and_arming_is_refused_real_time() {
-    let d = silent_plant_is_detected(true);
+    silent_plant_is_reported_within_the_bound(true, "real time");
+}
+
+fn silent_plant_is_reported_within_the_bound(realtime: bool, label: &str) {
+    let d = silent_plant_is_detected(realtime);
     eprintln!(
-        "real time: silent plant reported at the ground {:.1} ms after it stopped",
+        "{label}: silent plant reported at the ground {:.1} ms after it stopped",
         d.as_secs_f64() * 1e3
     );
     assert!(
@@ -655,19 +619,7 @@ fn in_real_time_the_autopilot_and_then_the_plant_restart_and_the_pair_keeps_flyi
             s("5"),
         ]
     };
-    let ap_args = |plant: SocketAddr| {
-        vec![
-            s("--sim"),
-            format!("udpout:{plant}"),
-            s("--realtime"),
-            s("--scenario"),
-            path(&scenario),
-            s("--gcs"),
-            s("none"),
-            s("--sim-timeout"),
-            s("5"),
-        ]
-    };
+    let ap_args = |plant: SocketAddr| realtime_autopilot_args(plant, &scenario, "5");
     let (mut plant1, addr) = start_plant(
         d,
         "plant-1",
