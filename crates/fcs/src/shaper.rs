@@ -20,6 +20,16 @@
 //! (shifting x and target together by 2π; vel and acc are unchanged): use [`align_yaw`] on the
 //! measured ψ before forming S1 = ξ1 − ξ1d.
 //!
+//! Rate setpoints ([`Shaper::set_climb_rate`], [`Shaper::set_yaw_rate`]) use the same axis:
+//! the rate, clamped to the envelope's climb/descent or yaw rate, becomes that axis's velocity
+//! limit in the direction of motion for as long as it is commanded, and the target is put at
+//! the end of the envelope in that direction (the altitude bound; for yaw, a point always
+//! beyond the braking distance). The axis therefore reaches the rate along the same jerk- and
+//! acceleration-limited S-curve as a position step, cruises at it exactly, and for altitude
+//! brakes to rest on the envelope bound without passing it. A zero rate, [`Shaper::hold`],
+//! [`Shaper::stop`] or a position target for that axis ends the rate: the axis stops where it
+//! can without reversing.
+//!
 //! Envelope ([`ShaperLimits::from_params`]): roll and pitch targets within ±`MPC_TILTMAX_AIR`
 //! and their combined tilt acos(cos φ cos θ) too (scaled down together); angular rates within
 //! `MC_ROLLRATE_MAX`, `MC_PITCHRATE_MAX`, `MC_YAWRATE_MAX`; angular accelerations and jerks
@@ -471,12 +481,15 @@ pub struct Clamped {
     pub tilt: bool,
     /// Altitude outside [home, home + `SHP_ALT_MAX`]: clamped.
     pub altitude: bool,
+    /// Climb or descent rate beyond `MPC_Z_VEL_MAX_UP` / `_DN`, or yaw rate beyond
+    /// `MC_YAWRATE_MAX`: limited to it.
+    pub rate: bool,
 }
 
 impl Clamped {
     /// True when anything was clamped.
     pub fn any(&self) -> bool {
-        self.tilt || self.altitude
+        self.tilt || self.altitude || self.rate
     }
 }
 
@@ -530,6 +543,37 @@ pub fn euler_from_quaternion(q_wxyz: [f64; 4]) -> Result<(f64, f64, f64), Setpoi
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Shaper {
     axes: [Axis; 4],
+    /// Commanded yaw rate \[rad/s\] (already inside the envelope), while one is followed.
+    yaw_rate: Option<f64>,
+    /// Commanded climb rate ḣ \[m/s\] (already inside the envelope), while one is followed.
+    climb_rate: Option<f64>,
+}
+
+/// How far beyond its braking distance the yaw target of a yaw-rate setpoint is put \[rad\]:
+/// the stop-point rule of [`Axis::step`] never binds, so the rate limit alone shapes the
+/// motion.
+const RATE_TARGET_MARGIN_RAD: f64 = 1.0;
+
+/// Rates below this magnitude are taken as zero (stop): \[unit/s\]. A velocity limit this
+/// small would be a valid but pointless creep.
+const RATE_ZERO: f64 = 1e-9;
+
+/// `rate` clamped to \[−`vel_neg_max`, `vel_pos_max`\] of `lim`, and whether it changed.
+fn clamp_rate(rate: f64, lim: &AxisLimits) -> (f64, bool) {
+    let c = rate.clamp(-lim.vel_neg_max, lim.vel_pos_max);
+    (c, c != rate)
+}
+
+/// The limits of an axis following `rate`: the velocity limit in the direction of motion is
+/// |rate| (no more than the envelope's).
+fn rate_limits(rate: f64, lim: &AxisLimits) -> AxisLimits {
+    let mut l = *lim;
+    if rate > 0.0 {
+        l.vel_pos_max = rate.min(lim.vel_pos_max);
+    } else {
+        l.vel_neg_max = (-rate).min(lim.vel_neg_max);
+    }
+    l
 }
 
 impl Shaper {
@@ -537,6 +581,8 @@ impl Shaper {
     pub fn at_rest(pos: &Vec4) -> Self {
         let mut s = Self {
             axes: [0, 1, 2, 3].map(|i| Axis::at_rest(pos[i])),
+            yaw_rate: None,
+            climb_rate: None,
         };
         s.axes[2] = Axis::at_rest(wrap_pi(pos[2]));
         s
@@ -547,6 +593,8 @@ impl Shaper {
     pub fn from_reference(r: &Reference) -> Self {
         let mut s = Self {
             axes: [0, 1, 2, 3].map(|i| Axis::moving(r.pos[i], r.vel[i], r.acc[i])),
+            yaw_rate: None,
+            climb_rate: None,
         };
         s.axes[2].x = wrap_pi(r.pos[2]);
         s.axes[2].target = s.axes[2].x;
@@ -564,7 +612,8 @@ impl Shaper {
         r
     }
 
-    /// The current targets (φ, θ, ψ, h).
+    /// The current targets (φ, θ, ψ, h). While a rate is followed, that axis's target is
+    /// where the rate leads (the altitude bound; for yaw, a point ahead of the reference).
     pub fn targets(&self) -> Vec4 {
         Vec4::new(
             self.axes[0].target,
@@ -605,7 +654,7 @@ impl Shaper {
         }
         Ok(Clamped {
             tilt,
-            altitude: false,
+            ..Clamped::default()
         })
     }
 
@@ -619,8 +668,74 @@ impl Shaper {
     }
 
     fn set_yaw_unchecked(&mut self, yaw_rad: f64) {
+        self.yaw_rate = None;
         let ax = &mut self.axes[2];
         ax.target = ax.x + wrap_pi(yaw_rad - ax.x);
+    }
+
+    /// Follow a yaw rate \[rad/s\] (positive clockwise seen from above, as ψ), clamped to
+    /// ±`MC_YAWRATE_MAX`, until another yaw setpoint, a zero rate or [`Shaper::hold`]. A zero
+    /// rate stops the yaw where it can without reversing (and keeps it there when repeated).
+    pub fn set_yaw_rate(
+        &mut self,
+        rate_rad_s: f64,
+        lim: &ShaperLimits,
+    ) -> Result<Clamped, SetpointError> {
+        if !rate_rad_s.is_finite() {
+            return Err(SetpointError::NonFinite("yaw rate"));
+        }
+        let (c, clamped) = clamp_rate(rate_rad_s, &lim.axes[2]);
+        if c.abs() < RATE_ZERO {
+            if self.yaw_rate.is_none_or(|r| r != 0.0) {
+                self.axes[2].target = self.axes[2].stop_position(&lim.axes[2]);
+            }
+            self.yaw_rate = Some(0.0);
+        } else {
+            self.yaw_rate = Some(c);
+        }
+        Ok(Clamped {
+            rate: clamped,
+            ..Clamped::default()
+        })
+    }
+
+    /// The yaw rate being followed \[rad/s\], if any (after clamping; 0 while stopping).
+    pub fn yaw_rate(&self) -> Option<f64> {
+        self.yaw_rate
+    }
+
+    /// Follow a climb rate ḣ \[m/s, up\] (−vz of NED), clamped to `MPC_Z_VEL_MAX_UP` /
+    /// `MPC_Z_VEL_MAX_DN`, until an altitude target, a zero rate or [`Shaper::hold`]: the
+    /// altitude reference moves at that rate and brakes to rest on the altitude envelope's
+    /// bound (home, home + `SHP_ALT_MAX`) without passing it. A zero rate stops the altitude
+    /// where it can without reversing (and keeps it there when repeated).
+    pub fn set_climb_rate(
+        &mut self,
+        rate_m_s: f64,
+        lim: &ShaperLimits,
+    ) -> Result<Clamped, SetpointError> {
+        if !rate_m_s.is_finite() {
+            return Err(SetpointError::NonFinite("climb rate"));
+        }
+        let (c, clamped) = clamp_rate(rate_m_s, &lim.axes[3]);
+        if c.abs() < RATE_ZERO {
+            if self.climb_rate.is_none_or(|r| r != 0.0) {
+                let h = self.axes[3].stop_position(&lim.axes[3]);
+                self.axes[3].target = h.clamp(lim.alt_min_m, lim.alt_max_m.max(lim.alt_min_m));
+            }
+            self.climb_rate = Some(0.0);
+        } else {
+            self.climb_rate = Some(c);
+        }
+        Ok(Clamped {
+            rate: clamped,
+            ..Clamped::default()
+        })
+    }
+
+    /// The climb rate being followed \[m/s\], if any (after clamping; 0 while stopping).
+    pub fn climb_rate(&self) -> Option<f64> {
+        self.climb_rate
     }
 
     /// An altitude target h \[m, up\], clamped into [`ShaperLimits::alt_min_m`, `alt_max_m`].
@@ -628,23 +743,27 @@ impl Shaper {
         if !h_m.is_finite() {
             return Err(SetpointError::NonFinite("altitude"));
         }
+        self.climb_rate = None;
         let c = h_m.clamp(lim.alt_min_m, lim.alt_max_m);
         self.axes[3].set_target(c);
         Ok(Clamped {
-            tilt: false,
             altitude: c != h_m,
+            ..Clamped::default()
         })
     }
 
     /// Descend without a floor (AUTO.LAND): the altitude target is put far below, so the
     /// axis descends at its descent-rate limit until the mode changes.
     pub fn descend(&mut self) {
+        self.climb_rate = None;
         self.axes[3].target = self.axes[3].x - 1.0e4;
     }
 
     /// Hold: level attitude, yaw and altitude targets at the points where those axes can
     /// come to rest without reversing (altitude clamped into the envelope).
     pub fn hold(&mut self, lim: &ShaperLimits) {
+        self.yaw_rate = None;
+        self.climb_rate = None;
         self.axes[0].target = 0.0;
         self.axes[1].target = 0.0;
         let y = self.axes[2].stop_position(&lim.axes[2]);
@@ -655,6 +774,8 @@ impl Shaper {
 
     /// Freezes every axis where it can stop (targets = stop positions, no clamping).
     pub fn stop(&mut self, lim: &ShaperLimits) {
+        self.yaw_rate = None;
+        self.climb_rate = None;
         for (ax, l) in self.axes.iter_mut().zip(lim.axes.iter()) {
             ax.target = ax.stop_position(l);
         }
@@ -662,7 +783,27 @@ impl Shaper {
 
     /// Advances every axis by `dt_s` \[s\] and returns the new reference. Allocation-free.
     pub fn step(&mut self, dt_s: f64, lim: &ShaperLimits) -> Reference {
-        for (ax, l) in self.axes.iter_mut().zip(lim.axes.iter()) {
+        let mut axis_lims = lim.axes;
+        // The rate limits are taken against the envelope of this step (it may have been lowered
+        // since the rate was set).
+        if let Some(r) = self.yaw_rate.filter(|r| *r != 0.0) {
+            let l = rate_limits(r, &lim.axes[2]);
+            let ax = &mut self.axes[2];
+            let reach = brake_displacement(ax.v, ax.a, &l).abs()
+                + brake_displacement(r, 0.0, &l).abs()
+                + RATE_TARGET_MARGIN_RAD;
+            ax.target = ax.x + r.signum() * reach;
+            axis_lims[2] = l;
+        }
+        if let Some(r) = self.climb_rate.filter(|r| *r != 0.0) {
+            self.axes[3].target = if r > 0.0 {
+                lim.alt_max_m.max(lim.alt_min_m)
+            } else {
+                lim.alt_min_m
+            };
+            axis_lims[3] = rate_limits(r, &lim.axes[3]);
+        }
+        for (ax, l) in self.axes.iter_mut().zip(axis_lims.iter()) {
             ax.step(dt_s, l);
         }
         let y = &mut self.axes[2];
