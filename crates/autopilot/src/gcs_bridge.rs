@@ -41,6 +41,9 @@ use std::time::{Duration, Instant};
 mod sim_watch;
 pub use sim_watch::{DROP_REPORT_PERIOD, RESTART_AFTER, SILENT_ANNOUNCE_PERIOD};
 
+#[cfg(test)]
+mod keep_alive_tests;
+
 /// How the flight starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Start {
@@ -78,9 +81,10 @@ pub struct FlightComputer {
     last_sample_at: Option<Instant>,
     last_mode: FlightMode,
     last_armed: bool,
-    /// The last accepted setpoint: when it came (wall clock) and when it was last applied
-    /// (autopilot clock).
-    last_setpoint: Option<(modes::Setpoint, Instant, f64)>,
+    /// The last accepted setpoint of each kind (attitude, altitude/rate): when it came (wall
+    /// clock) and when it was last applied (autopilot clock). Kept per kind so that a tool
+    /// streaming both (attitude and a climb rate) keeps both alive.
+    last_setpoint: [Option<(modes::Setpoint, Instant, f64)>; 2],
     sim_watch: sim_watch::SimWatch, // reliability: gcs_bridge/sim_watch.rs
 }
 
@@ -105,6 +109,14 @@ fn landed(l: modes::LandedState) -> LandedState {
         modes::LandedState::InAir => LandedState::InAir,
         modes::LandedState::Takeoff => LandedState::Takeoff,
         modes::LandedState::Landing => LandedState::Landing,
+    }
+}
+
+/// The slot of [`FlightComputer::last_setpoint`] a setpoint is kept in.
+fn setpoint_kind(s: &modes::Setpoint) -> usize {
+    match s {
+        modes::Setpoint::Attitude { .. } => 0,
+        modes::Setpoint::Altitude { .. } => 1,
     }
 }
 
@@ -239,7 +251,7 @@ impl FlightComputer {
                 Start::Ground => FlightMode::AltCtl,
             },
             last_armed: start == Start::Mission,
-            last_setpoint: None,
+            last_setpoint: [None; 2],
             sim_watch: sim_watch::SimWatch::default(), // reliability
         }
     }
@@ -412,15 +424,20 @@ impl FlightComputer {
             },
             Setpoint::Position {
                 altitude_m,
+                climb_rate_m_s,
                 yaw_rad,
-                ..
+                yaw_rate_rad_s,
             } => modes::Setpoint::Altitude {
                 alt_m: altitude_m,
+                climb_rate_m_s,
                 yaw_rad,
+                yaw_rate_rad_s,
             },
         };
         match fc.setpoint(&s, self.last_t_s, &self.params) {
-            Ok(_) => self.last_setpoint = Some((s, Instant::now(), self.last_t_s)),
+            Ok(_) => {
+                self.last_setpoint[setpoint_kind(&s)] = Some((s, Instant::now(), self.last_t_s));
+            }
             Err(e) => self.status(
                 Severity::Warning,
                 &fcs::text::Text::format(format_args!("{e}")),
@@ -438,19 +455,31 @@ impl FlightComputer {
     /// age (reliability, issue 5: stamped "now", the fallback came up to 2 × `COM_OF_LOSS_T`
     /// after the last setpoint; stamped with its age it comes `COM_OF_LOSS_T` of wall time
     /// after it, within a twentieth, whatever the sim speed).
+    ///
+    /// A climb or yaw rate re-applied this way goes on as long as its setpoints would have
+    /// kept coming: it is the same setpoint, at the same rate, stamped with its age.
     fn keep_offboard_stream_alive(&mut self, t_s: f64) {
-        let Some((sp, wall, sim_t)) = self.last_setpoint else {
-            return;
-        };
         let Some(fc) = self.fc.as_mut() else { return };
         let loss_s = self.params.f64(Param::COM_OF_LOSS_T);
-        let wall_age_s = wall.elapsed().as_secs_f64();
-        if fc.mode() == FlightMode::Offboard
-            && t_s - sim_t >= 0.05 * loss_s
-            && wall_age_s <= loss_s
-            && fc.setpoint(&sp, t_s - wall_age_s, &self.params).is_ok()
-        {
-            self.last_setpoint = Some((sp, wall, t_s));
+        // Oldest first: the newest setpoint is applied last, so its fields win where both
+        // kinds set one (yaw), and the stream is stamped with the newest age.
+        let order = match (&self.last_setpoint[0], &self.last_setpoint[1]) {
+            (Some((_, a, _)), Some((_, b, _))) if a > b => [1, 0],
+            _ => [0, 1],
+        };
+        for i in order {
+            let slot = &mut self.last_setpoint[i];
+            let Some((sp, wall, sim_t)) = *slot else {
+                continue;
+            };
+            let wall_age_s = wall.elapsed().as_secs_f64();
+            if fc.mode() == FlightMode::Offboard
+                && t_s - sim_t >= 0.05 * loss_s
+                && wall_age_s <= loss_s
+                && fc.setpoint(&sp, t_s - wall_age_s, &self.params).is_ok()
+            {
+                *slot = Some((sp, wall, t_s));
+            }
         }
     }
 

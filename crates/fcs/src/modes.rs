@@ -7,7 +7,7 @@
 //! | mode | main | sub | behaviour |
 //! |---|---|---|---|
 //! | ALTCTL | 2 | 0 | hold: level attitude, altitude and yaw held where they can stop |
-//! | OFFBOARD | 6 | 0 | follow `SET_ATTITUDE_TARGET` / `SET_POSITION_TARGET_LOCAL_NED` through the shaper |
+//! | OFFBOARD | 6 | 0 | follow `SET_ATTITUDE_TARGET` / `SET_POSITION_TARGET_LOCAL_NED` (altitude or climb rate, yaw or yaw rate) through the shaper |
 //! | AUTO.TAKEOFF | 4 | 2 | climb to home + the takeoff altitude, then ALTCTL |
 //! | AUTO.LOITER | 4 | 3 | as ALTCTL (what MAVSDK's `hold()` asks for) |
 //! | AUTO.MISSION | 4 | 4 | fly the scenario trajectory the autopilot supplies each step |
@@ -18,7 +18,8 @@
 //!
 //! Failsafes (each raises a `STATUSTEXT` saying why):
 //! - OFFBOARD setpoint stream silent for `COM_OF_LOSS_T` (autopilot clock) → `COM_OBL_ACT`
-//!   (hold or land);
+//!   (hold or land); a climb or yaw rate no setpoint has repeated for `COM_OF_LOSS_T` (the
+//!   stream goes on with other setpoints) stops that axis where it can, without a mode change;
 //! - all GCS links silent for `COM_DL_LOSS_T` (the autopilot measures the silence on the wall
 //!   clock and passes it in), in the air → `NAV_DLL_ACT` (disabled, hold or land);
 //! - measured tilt beyond `FS_TILT_MAX` or altitude above home beyond `FS_ALT_MAX`, in the air
@@ -254,13 +255,20 @@ pub enum Setpoint {
         /// ψ \[rad\], `None` to keep the yaw target.
         yaw_rad: Option<f64>,
     },
-    /// `SET_POSITION_TARGET_LOCAL_NED`: altitude h = −z \[m\] and optionally yaw \[rad\]; x, y are
-    /// not controlled (the paper's vehicle has no horizontal loop).
+    /// `SET_POSITION_TARGET_LOCAL_NED`: altitude h = −z \[m\] or a climb rate ḣ = −vz \[m/s\],
+    /// and yaw \[rad\] or a yaw rate \[rad/s\]; x, y are not controlled (the paper's vehicle has
+    /// no horizontal loop). A position wins over its rate when both are given. A rate is
+    /// followed while setpoints carrying it keep coming (within `COM_OF_LOSS_T`); then that
+    /// axis stops where it can.
     Altitude {
         /// h = −z_NED \[m\], `None` if the z field is masked out.
         alt_m: Option<f64>,
+        /// ḣ = −vz_NED \[m/s\], used when `alt_m` is `None`.
+        climb_rate_m_s: Option<f64>,
         /// ψ \[rad\], `None` if masked out.
         yaw_rad: Option<f64>,
+        /// ψ̇ \[rad/s\], used when `yaw_rad` is `None`.
+        yaw_rate_rad_s: Option<f64>,
     },
 }
 
@@ -297,10 +305,36 @@ impl Setpoint {
                 check(pitch_rad, "pitch")?;
                 yaw_rad.map_or(Ok(()), |y| check(y, "yaw"))
             }
-            Setpoint::Altitude { alt_m, yaw_rad } => {
+            Setpoint::Altitude {
+                alt_m,
+                climb_rate_m_s,
+                yaw_rad,
+                yaw_rate_rad_s,
+            } => {
                 alt_m.map_or(Ok(()), |h| check(h, "altitude"))?;
-                yaw_rad.map_or(Ok(()), |y| check(y, "yaw"))
+                climb_rate_m_s.map_or(Ok(()), |v| check(v, "climb rate"))?;
+                yaw_rad.map_or(Ok(()), |y| check(y, "yaw"))?;
+                yaw_rate_rad_s.map_or(Ok(()), |r| check(r, "yaw rate"))
             }
+        }
+    }
+}
+
+/// The last altitude or yaw setpoint, kept to seed OFFBOARD on entry and to time rates out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum AxisSetpoint {
+    /// A position (altitude \[m\] or yaw \[rad\]).
+    To(f64),
+    /// A rate \[unit/s\], last commanded at autopilot time `at_s` \[s\].
+    Rate { rate: f64, at_s: f64 },
+}
+
+impl AxisSetpoint {
+    /// The rate, if it is one commanded within `max_age_s` of `now_s`.
+    fn live_rate(self, now_s: f64, max_age_s: f64) -> Option<f64> {
+        match self {
+            AxisSetpoint::Rate { rate, at_s } if now_s - at_s <= max_age_s => Some(rate),
+            _ => None,
         }
     }
 }
@@ -393,8 +427,8 @@ pub struct FlightControl {
     just_armed: bool,
     last_setpoint_s: Option<f64>,
     pending_attitude: Option<(f64, f64, Option<f64>)>,
-    pending_alt: Option<f64>,
-    pending_yaw: Option<f64>,
+    pending_alt: Option<AxisSetpoint>,
+    pending_yaw: Option<AxisSetpoint>,
     takeoff_target_m: f64,
     touchdown_since_s: Option<f64>,
     touched_down_at_s: Option<f64>,
@@ -714,11 +748,29 @@ impl FlightControl {
                 if let Some((r, pi, y)) = self.pending_attitude {
                     let _ = self.shaper.set_attitude(r, pi, y, &lim);
                 }
-                if let Some(h) = self.pending_alt {
-                    let _ = self.shaper.set_altitude(h, &lim);
+                // A rate seeds OFFBOARD only if it is still being commanded.
+                let loss_s = p.f64(Param::COM_OF_LOSS_T);
+                match self.pending_alt {
+                    Some(AxisSetpoint::To(h)) => {
+                        let _ = self.shaper.set_altitude(h, &lim);
+                    }
+                    Some(r) => {
+                        if let Some(v) = r.live_rate(time_s, loss_s) {
+                            let _ = self.shaper.set_climb_rate(v, &lim);
+                        }
+                    }
+                    None => {}
                 }
-                if let Some(y) = self.pending_yaw {
-                    let _ = self.shaper.set_yaw(y);
+                match self.pending_yaw {
+                    Some(AxisSetpoint::To(y)) => {
+                        let _ = self.shaper.set_yaw(y);
+                    }
+                    Some(r) => {
+                        if let Some(v) = r.live_rate(time_s, loss_s) {
+                            let _ = self.shaper.set_yaw_rate(v, &lim);
+                        }
+                    }
+                    None => {}
                 }
             }
             FlightMode::Mission => {
@@ -769,12 +821,22 @@ impl FlightControl {
                     self.pending_yaw = None;
                 }
             }
-            Setpoint::Altitude { alt_m, yaw_rad } => {
-                if alt_m.is_some() {
-                    self.pending_alt = alt_m;
+            Setpoint::Altitude {
+                alt_m,
+                climb_rate_m_s,
+                yaw_rad,
+                yaw_rate_rad_s,
+            } => {
+                let rate = |rate| AxisSetpoint::Rate { rate, at_s: time_s };
+                if let Some(h) = alt_m {
+                    self.pending_alt = Some(AxisSetpoint::To(h));
+                } else if let Some(v) = climb_rate_m_s {
+                    self.pending_alt = Some(rate(v));
                 }
-                if yaw_rad.is_some() {
-                    self.pending_yaw = yaw_rad;
+                if let Some(y) = yaw_rad {
+                    self.pending_yaw = Some(AxisSetpoint::To(y));
+                } else if let Some(r) = yaw_rate_rad_s {
+                    self.pending_yaw = Some(rate(r));
                 }
             }
         }
@@ -795,21 +857,46 @@ impl FlightControl {
                         .set_attitude(roll_rad, pitch_rad, yaw_rad, &lim)?;
                 }
             }
-            Setpoint::Altitude { alt_m, yaw_rad } => {
+            Setpoint::Altitude {
+                alt_m,
+                climb_rate_m_s,
+                yaw_rad,
+                yaw_rate_rad_s,
+            } => {
+                let outside =
+                    |v: f64, l: &crate::shaper::AxisLimits| v > l.vel_pos_max || v < -l.vel_neg_max;
                 if let Some(h) = alt_m {
                     clamped.altitude = h < lim.alt_min_m || h > lim.alt_max_m;
                     if applied {
                         clamped = self.shaper.set_altitude(h, &lim)?;
                     }
+                } else if let Some(v) = climb_rate_m_s {
+                    clamped.rate = outside(v, &lim.axes[3]);
+                    if applied {
+                        clamped.rate = self.shaper.set_climb_rate(v, &lim)?.rate;
+                    }
                 }
-                if let (true, Some(y)) = (applied, yaw_rad) {
-                    self.shaper.set_yaw(y)?;
+                if let Some(y) = yaw_rad {
+                    if applied {
+                        self.shaper.set_yaw(y)?;
+                    }
+                } else if let Some(r) = yaw_rate_rad_s {
+                    clamped.rate |= outside(r, &lim.axes[2]);
+                    if applied {
+                        clamped.rate |= self.shaper.set_yaw_rate(r, &lim)?.rate;
+                    }
                 }
             }
         }
         if clamped.any() && time_s - self.clamp_notice_at_s >= CLAMP_NOTICE_MIN_S {
             self.clamp_notice_at_s = time_s;
-            let what = if clamped.tilt { "tilt" } else { "altitude" };
+            let what = if clamped.tilt {
+                "tilt"
+            } else if clamped.altitude {
+                "altitude"
+            } else {
+                "rate"
+            };
             self.notice(
                 time_s,
                 Severity::Warning,
@@ -942,6 +1029,7 @@ impl FlightControl {
 
         // Reference.
         let lim = self.limits(p);
+        self.expire_rates(t, &lim, p);
         let shaped = self.shaper.step(dt, &lim);
         self.reference = if self.mode == FlightMode::Mission {
             match inputs.mission_reference.filter(|r| r.is_finite()) {
@@ -978,6 +1066,20 @@ impl FlightControl {
             self.shaper = Shaper::from_reference(&self.reference);
         }
         self.outputs(state, just_armed, just_disarmed)
+    }
+
+    /// A climb or yaw rate that no setpoint has repeated for `COM_OF_LOSS_T` (the stream may
+    /// go on with other setpoints, e.g. attitude only) stops: that axis comes to rest where it
+    /// can without reversing, as in hold.
+    fn expire_rates(&mut self, t: f64, lim: &ShaperLimits, p: &ParamStore) {
+        let loss_s = p.f64(Param::COM_OF_LOSS_T);
+        let live = |sp: Option<AxisSetpoint>| sp.and_then(|a| a.live_rate(t, loss_s)).is_some();
+        if self.shaper.climb_rate().is_some_and(|r| r != 0.0) && !live(self.pending_alt) {
+            let _ = self.shaper.set_climb_rate(0.0, lim);
+        }
+        if self.shaper.yaw_rate().is_some_and(|r| r != 0.0) && !live(self.pending_yaw) {
+            let _ = self.shaper.set_yaw_rate(0.0, lim);
+        }
     }
 
     fn failsafes(&mut self, inputs: &Inputs, state: &State, h_rel: f64, t: f64, p: &ParamStore) {

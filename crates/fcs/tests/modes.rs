@@ -319,7 +319,9 @@ fn offboard_follows_setpoints_and_falls_back_to_hold_when_the_stream_stops() {
     );
     let sp_alt = Setpoint::Altitude {
         alt_m: Some(3.0),
+        climb_rate_m_s: None,
         yaw_rad: Some(0.2),
+        yaw_rate_rad_s: None,
     };
     let sp_att = Setpoint::Attitude {
         roll_rad: 0.1,
@@ -386,7 +388,9 @@ fn offboard_loss_action_land_and_non_finite_setpoints_refused() {
         sim.fc.setpoint(
             &Setpoint::Altitude {
                 alt_m: Some(f64::NAN),
-                yaw_rad: None
+                climb_rate_m_s: None,
+                yaw_rad: None,
+                yaw_rate_rad_s: None,
             },
             t,
             &p
@@ -421,7 +425,9 @@ fn offboard_loss_action_land_and_non_finite_setpoints_refused() {
         .setpoint(
             &Setpoint::Altitude {
                 alt_m: Some(500.0),
+                climb_rate_m_s: None,
                 yaw_rad: None,
+                yaw_rate_rad_s: None,
             },
             t,
             &p,

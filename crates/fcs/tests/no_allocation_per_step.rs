@@ -1,58 +1,17 @@
 //! The per-step functions never touch the heap: a counting global allocator sees zero
 //! allocations over many steps of the mode machine (with mode changes, failsafes and status
 //! texts on the way), the shaper, the detector and setpoint handling.
-#![allow(unsafe_code)] // a GlobalAlloc wrapper is unsafe by definition; it only counts
 
+use alloc_count::allocations_in;
 use dobc::{State, Vec4, Vehicle};
 use fcs::detector::{DetectorParams, FaultDetector};
 use fcs::modes::{Command, FlightControl, FlightMode, Inputs, Setpoint};
 use fcs::params::ParamStore;
 use fcs::shaper::{Shaper, ShaperLimits};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn note() {
-    if COUNTING.try_with(|c| c.get()).unwrap_or(false) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards every call to `System` unchanged; only counts (on the measuring thread).
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
+// Counts the allocations of the measuring thread (`crates/alloc-count`).
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations_in(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
-    COUNTING.with(|c| c.set(true));
-    f();
-    COUNTING.with(|c| c.set(false));
-    ALLOCATIONS.load(Ordering::Relaxed) - before
-}
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 #[test]
 fn mode_machine_shaper_and_detector_steps_do_not_allocate() {
@@ -83,13 +42,28 @@ fn mode_machine_shaper_and_detector_steps_do_not_allocate() {
                 fc.setpoint(
                     &Setpoint::Altitude {
                         alt_m: Some(3.0),
+                        climb_rate_m_s: None,
                         yaw_rad: Some(1.0),
+                        yaw_rate_rad_s: None,
                     },
                     t,
                     &p,
                 )
                 .unwrap();
                 let _ = fc.command(Command::SetMode(FlightMode::Offboard), t, &state, true, &p);
+            }
+            if (8500..9000).contains(&k) && k % 20 == 10 {
+                // Rates: followed, then timed out (the attitude stream goes on until 9000).
+                let _ = fc.setpoint(
+                    &Setpoint::Altitude {
+                        alt_m: None,
+                        climb_rate_m_s: Some(0.8),
+                        yaw_rad: None,
+                        yaw_rate_rad_s: Some(-0.1),
+                    },
+                    t,
+                    &p,
+                );
             }
             if k < 9000 && k % 20 == 0 {
                 let _ = fc.setpoint(
@@ -121,6 +95,10 @@ fn mode_machine_shaper_and_detector_steps_do_not_allocate() {
             if k % 3000 == 0 {
                 shaper.set_attitude(0.3, -0.2, Some(3.0), &lim).unwrap();
                 shaper.set_altitude(f64::from(k) / 1000.0, &lim).unwrap();
+            }
+            if k % 3000 == 1500 {
+                shaper.set_climb_rate(0.5, &lim).unwrap();
+                shaper.set_yaw_rate(-0.15, &lim).unwrap();
             }
             shaper.step(1e-3, &lim);
         }
