@@ -884,17 +884,35 @@ pub fn decode_attitude_setpoint(d: &SET_ATTITUDE_TARGET_DATA) -> Result<Setpoint
     })
 }
 
-/// Decodes and validates a `SET_POSITION_TARGET_LOCAL_NED` in `MAV_FRAME_LOCAL_NED`: z (as
-/// altitude h = −z), vz (as a climb rate, when z is masked out), yaw and yaw rate; every field
-/// used must be finite. x, y, vx, vy and accelerations are not controlled and are ignored.
+/// Decodes and validates a `SET_POSITION_TARGET_LOCAL_NED`, by `type_mask` as PX4 reads it:
+/// z (as altitude h = −z), or vz (as a climb rate −vz) when z is masked out; yaw, or yaw rate
+/// when yaw is masked out. Every field used must be finite. x, y, vx, vy and accelerations
+/// are not controlled and are ignored.
+///
+/// Frames: `MAV_FRAME_LOCAL_NED` for everything; `MAV_FRAME_BODY_NED` and
+/// `MAV_FRAME_BODY_OFFSET_NED` (MAVSDK's `set_velocity_body`) for velocities and yaw rate
+/// only, a z position in them is refused. PX4 rotates body-frame velocities by the heading
+/// alone, so vz is the NED vz; read as the tilted body frame it would differ by the tilt
+/// (vz·(1 − cos tilt) and the horizontal components' share), which is taken as zero: exact
+/// for a level vehicle. Yaw is an absolute heading in every frame, as PX4 takes it.
 pub fn decode_position_setpoint(
     d: &SET_POSITION_TARGET_LOCAL_NED_DATA,
 ) -> Result<Setpoint, String> {
-    if d.coordinate_frame != MavFrame::MAV_FRAME_LOCAL_NED {
-        return Err(format!(
-            "frame {:?}; only MAV_FRAME_LOCAL_NED",
-            d.coordinate_frame
-        ));
+    // The texts fit the 50 bytes of a STATUSTEXT after "SET_POSITION_TARGET refused: ".
+    // BODY_NED (8) and BODY_OFFSET_NED (9) are superseded in the spec by BODY_FRD, but they are
+    // what MAVSDK sends (and PX4 reads).
+    #[allow(deprecated)]
+    let body = match d.coordinate_frame {
+        MavFrame::MAV_FRAME_LOCAL_NED => false,
+        MavFrame::MAV_FRAME_BODY_NED | MavFrame::MAV_FRAME_BODY_OFFSET_NED => true,
+        other => return Err(format!("frame {} unsupported", other as u8)),
+    };
+    if body
+        && !d
+            .type_mask
+            .contains(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Z_IGNORE)
+    {
+        return Err("z in a body frame".into());
     }
     let m = d.type_mask;
     let used =
@@ -904,7 +922,7 @@ pub fn decode_position_setpoint(
             } else if v.is_finite() {
                 Ok(Some(f64::from(v)))
             } else {
-                Err(format!("{name} = {v} is not finite"))
+                Err(format!("{name} is {v}"))
             }
         };
     let z = used(

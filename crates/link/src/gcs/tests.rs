@@ -753,6 +753,140 @@ fn position_setpoints_give_altitude_and_yaw_in_local_ned_only() {
     );
 }
 
+/// What MAVSDK 4 sends (src/mavsdk/plugins/offboard/offboard_impl.cpp): `set_velocity_ned`
+/// in `MAV_FRAME_LOCAL_NED` ignoring position, acceleration and yaw rate; `set_velocity_body`
+/// in `MAV_FRAME_BODY_NED` ignoring position, acceleration and yaw; `set_position_velocity_ned`
+/// ignoring acceleration and yaw rate.
+fn mavsdk_mask(ignore: &[PositionTargetTypemask]) -> PositionTargetTypemask {
+    ignore
+        .iter()
+        .fold(PositionTargetTypemask::empty(), |m, b| m | *b)
+}
+
+#[test]
+fn velocity_setpoints_give_climb_and_yaw_rates_by_type_mask_and_frame() {
+    use super::core::decode_position_setpoint as decode;
+    use PositionTargetTypemask as M;
+    let pos = [
+        M::POSITION_TARGET_TYPEMASK_X_IGNORE,
+        M::POSITION_TARGET_TYPEMASK_Y_IGNORE,
+        M::POSITION_TARGET_TYPEMASK_Z_IGNORE,
+    ];
+    let acc = [
+        M::POSITION_TARGET_TYPEMASK_AX_IGNORE,
+        M::POSITION_TARGET_TYPEMASK_AY_IGNORE,
+        M::POSITION_TARGET_TYPEMASK_AZ_IGNORE,
+    ];
+    let with = |extra: M| mavsdk_mask(&pos) | mavsdk_mask(&acc) | extra;
+    let sp = |frame, type_mask, z, vz, yaw, yaw_rate| SET_POSITION_TARGET_LOCAL_NED_DATA {
+        z,
+        vx: 3.0, // not controlled: ignored
+        vz,
+        afx: 9.0,
+        yaw,
+        yaw_rate,
+        type_mask,
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: frame,
+        ..Default::default()
+    };
+    let position = |altitude_m, climb_rate_m_s, yaw_rad, yaw_rate_rad_s| Setpoint::Position {
+        altitude_m,
+        climb_rate_m_s,
+        yaw_rad,
+        yaw_rate_rad_s,
+    };
+    let ned = MavFrame::MAV_FRAME_LOCAL_NED;
+    #[allow(deprecated)] // what MAVSDK sends
+    let (body, body_offset) = (
+        MavFrame::MAV_FRAME_BODY_NED,
+        MavFrame::MAV_FRAME_BODY_OFFSET_NED,
+    );
+    // set_velocity_ned(0, 0, -1, 28.6°): climb at 1 m/s, yaw 0.5 rad.
+    let velocity_ned = with(M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE);
+    assert_eq!(
+        decode(&sp(ned, velocity_ned, 0.0, -1.0, 0.5, 0.0)),
+        Ok(position(None, Some(1.0), Some(0.5), None))
+    );
+    // set_velocity_body(0, 0, 0.5, 7.16°/s): descend at 0.5 m/s, turn at 0.125 rad/s; the
+    // same in BODY_OFFSET_NED (values exact in f32).
+    let velocity_body = with(M::POSITION_TARGET_TYPEMASK_YAW_IGNORE);
+    for frame in [body, body_offset] {
+        assert_eq!(
+            decode(&sp(frame, velocity_body, 0.0, 0.5, 0.0, 0.125)),
+            Ok(position(None, Some(-0.5), None, Some(0.125))),
+            "{frame:?}"
+        );
+    }
+    // set_position_velocity_ned: z wins (vz is PX4's feed-forward); yaw wins over yaw rate.
+    let pos_vel = mavsdk_mask(&acc) | M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE;
+    assert_eq!(
+        decode(&sp(ned, pos_vel, -4.0, -1.0, 0.25, 0.0)),
+        Ok(position(Some(4.0), None, Some(0.25), None))
+    );
+    assert_eq!(
+        decode(&sp(ned, mavsdk_mask(&acc), -4.0, -1.0, 0.25, 0.375)),
+        Ok(position(Some(4.0), None, Some(0.25), None))
+    );
+    // Everything masked: nothing to follow (the stream stays alive).
+    let all = with(
+        M::POSITION_TARGET_TYPEMASK_VZ_IGNORE
+            | M::POSITION_TARGET_TYPEMASK_YAW_IGNORE
+            | M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+    );
+    assert_eq!(
+        decode(&sp(ned, all, f32::NAN, f32::NAN, f32::NAN, f32::NAN)),
+        Ok(position(None, None, None, None)),
+        "masked fields are not read, even non-finite"
+    );
+    // Refused: non-finite fields that are used, a position in a body frame, other frames.
+    for (d, why) in [
+        (sp(ned, velocity_ned, 0.0, f32::NAN, 0.0, 0.0), "vz is NaN"),
+        (
+            sp(body, velocity_body, 0.0, 0.0, 0.0, f32::INFINITY),
+            "yaw_rate is inf",
+        ),
+        (
+            sp(body, mavsdk_mask(&acc), -3.0, 0.0, 0.0, 0.0),
+            "z in a body frame",
+        ),
+        (
+            sp(
+                MavFrame::MAV_FRAME_LOCAL_OFFSET_NED,
+                velocity_ned,
+                0.0,
+                -1.0,
+                0.0,
+                0.0,
+            ),
+            "frame 7 unsupported",
+        ),
+        (
+            sp(
+                MavFrame::MAV_FRAME_BODY_FRD,
+                velocity_body,
+                0.0,
+                -1.0,
+                0.0,
+                0.0,
+            ),
+            "frame 12 unsupported",
+        ),
+    ] {
+        assert_eq!(decode(&d), Err(why.to_owned()));
+    }
+    // On the wire: the refusal is a STATUSTEXT that fits its 50 bytes.
+    let mut c = core(1);
+    let (disposition, out) = run(
+        &mut c,
+        MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp(ned, velocity_ned, 0.0, f32::NAN, 0.0, 0.0)),
+    );
+    assert_eq!(disposition, Disposition::Refused);
+    assert!(requests(&out).is_empty());
+    assert_eq!(texts(&out), vec!["SET_POSITION_TARGET refused: vz is NaN"]);
+}
+
 #[test]
 fn timesync_requests_are_answered_on_the_autopilot_clock() {
     let mut c = core(1);

@@ -91,8 +91,9 @@ pub enum Setpoint {
         /// owns thrust here; it is passed on for information).
         thrust: Option<f64>,
     },
-    /// `SET_POSITION_TARGET_LOCAL_NED` in `MAV_FRAME_LOCAL_NED`: the fields the controller
-    /// can follow (it controls φ, θ, ψ and h; x/y are not controlled).
+    /// `SET_POSITION_TARGET_LOCAL_NED` (`MAV_FRAME_LOCAL_NED`; `MAV_FRAME_BODY_NED` or
+    /// `BODY_OFFSET_NED` for velocities and yaw rate, vz taken as NED): the fields the
+    /// controller can follow (it controls φ, θ, ψ and h; x/y are not controlled).
     Position {
         /// Altitude reference h = −z [m], when z is not masked out.
         altitude_m: Option<f64>,
