@@ -1,58 +1,16 @@
 //! The physics and sensor steps never touch the heap: a counting global allocator sees zero
 //! allocations over many steps of every plant configuration and of the sensor models.
-#![allow(unsafe_code)] // a GlobalAlloc wrapper is unsafe by definition; it only counts
 
+use alloc_count::allocations_in;
 use dobc::kinematics::{RigidState, rigid_state};
 use dobc::{Model, State, Vec4, Vehicle};
 use nalgebra::Vector3;
 use plant::sensors::{SensorNoise, Sensors};
 use plant::{FaultEvent, FaultKind, FaultSchedule, PaperPlant, Plant, RigidBody, RigidBodyOptions};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn note() {
-    if COUNTING.try_with(|c| c.get()).unwrap_or(false) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards every call to `System` unchanged; only counts (on the measuring thread).
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
+// Counts the allocations of the measuring thread (`crates/alloc-count`).
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Allocations made by `f` on this thread.
-fn allocations_in(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
-    COUNTING.with(|c| c.set(true));
-    f();
-    COUNTING.with(|c| c.set(false));
-    ALLOCATIONS.load(Ordering::Relaxed) - before
-}
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 fn faults() -> FaultSchedule {
     FaultSchedule::new(vec![

@@ -1,48 +1,24 @@
 //! The closed-loop step (truth → paper state, observer + controller, paper plant RK4 with the
 //! faults, the logged sample) does not touch the heap: a counting global allocator sees no
-//! allocation over 1000 steps once the loop is built.
+//! allocation on the stepping thread over 1000 steps once the loop is built.
 
+use alloc_count::allocations_in;
 use dobc::Law;
 use scenario::Scenario;
 use sil::ClosedLoop;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-// `GlobalAlloc` is an unsafe trait: the workspace denies unsafe code, allowed here only, for
-// a wrapper that forwards every call to the system allocator.
-#[allow(unsafe_code)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
+// Counts the allocations of the measuring thread (`crates/alloc-count`).
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 #[test]
 fn a_thousand_closed_loop_steps_allocate_nothing() {
-    let at_start = ALLOCATIONS.load(Ordering::SeqCst);
-    let scenario = Scenario::paper();
+    let mut scenario = None;
     assert!(
-        ALLOCATIONS.load(Ordering::SeqCst) > at_start,
+        allocations_in(|| scenario = Some(Scenario::paper())) > 0,
         "the counter sees the scenario being built"
     );
+    let scenario = scenario.unwrap();
     for law in [Law::Dobc, Law::Backstepping] {
         let mut cl = ClosedLoop::for_scenario(&scenario, law);
         let mut log = Vec::with_capacity(2000);
@@ -56,19 +32,14 @@ fn a_thousand_closed_loop_steps_allocate_nothing() {
             }
         }
         log.clear();
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
-        for _ in 0..1000 {
-            let r = scenario.reference.eval(cl.time_s());
-            log.push(cl.control(&r));
-            cl.advance();
-        }
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
-        assert_eq!(
-            after - before,
-            0,
-            "{law:?}: {} allocations in 1000 closed-loop steps",
-            after - before
-        );
+        let n = allocations_in(|| {
+            for _ in 0..1000 {
+                let r = scenario.reference.eval(cl.time_s());
+                log.push(cl.control(&r));
+                cl.advance();
+            }
+        });
+        assert_eq!(n, 0, "{law:?}: {n} allocations in 1000 closed-loop steps");
         assert!(
             log.iter().any(|s| s.df_true_n.amax() > 0.1),
             "the faults were active"
