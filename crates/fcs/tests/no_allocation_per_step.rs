@@ -1,58 +1,17 @@
 //! The per-step functions never touch the heap: a counting global allocator sees zero
 //! allocations over many steps of the mode machine (with mode changes, failsafes and status
 //! texts on the way), the shaper, the detector and setpoint handling.
-#![allow(unsafe_code)] // a GlobalAlloc wrapper is unsafe by definition; it only counts
 
+use alloc_count::allocations_in;
 use dobc::{State, Vec4, Vehicle};
 use fcs::detector::{DetectorParams, FaultDetector};
 use fcs::modes::{Command, FlightControl, FlightMode, Inputs, Setpoint};
 use fcs::params::ParamStore;
 use fcs::shaper::{Shaper, ShaperLimits};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn note() {
-    if COUNTING.try_with(|c| c.get()).unwrap_or(false) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards every call to `System` unchanged; only counts (on the measuring thread).
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
+// Counts the allocations of the measuring thread (`crates/alloc-count`).
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations_in(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
-    COUNTING.with(|c| c.set(true));
-    f();
-    COUNTING.with(|c| c.set(false));
-    ALLOCATIONS.load(Ordering::Relaxed) - before
-}
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 #[test]
 fn mode_machine_shaper_and_detector_steps_do_not_allocate() {
