@@ -1,6 +1,6 @@
 """MAVSDK 4 (the native binding on PyPI, package `mavsdk`) against real processes: connect,
-telemetry, arm, take off, offboard position and attitude setpoints, parameters, the failure
-plugin, land. What works and what does not is summarised in docs/ground-station.md."""
+telemetry, arm, take off, offboard position, attitude and velocity setpoints, parameters, the
+failure plugin, land. What works and what does not is summarised in docs/ground-station.md."""
 
 import math
 import time
@@ -13,7 +13,13 @@ mavsdk = pytest.importorskip("mavsdk")
 from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.plugins.action import Action, ActionError  # noqa: E402
 from mavsdk.plugins.failure import Failure, FailureError, FailureType, FailureUnit  # noqa: E402
-from mavsdk.plugins.offboard import Attitude, Offboard, PositionNedYaw  # noqa: E402
+from mavsdk.plugins.offboard import (  # noqa: E402
+    Attitude,
+    Offboard,
+    PositionNedYaw,
+    VelocityBodyYawspeed,
+    VelocityNedYaw,
+)
 from mavsdk.plugins.param import Param, ParamError  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry  # noqa: E402
 
@@ -122,3 +128,59 @@ def test_fly_arm_takeoff_offboard_params_failure_land(system):
         with pytest.raises(FailureError) as e:
             failure.inject(unit, kind, 2)
         assert result in str(e.value), (unit, kind, str(e.value))
+
+
+def test_offboard_velocity_climbs_at_the_rate_then_holds_and_turns_at_a_yaw_rate(system):
+    """``set_velocity_ned`` (z masked, vz used) climbs at the rate, a zero velocity holds where
+    the climb stops, and ``set_velocity_body`` (MAV_FRAME_BODY_NED, yaw masked, yaw rate used)
+    turns at the yaw rate. Telemetry velocity is ``GLOBAL_POSITION_INT`` (int16 cm/s)."""
+    tel, action, offboard = Telemetry(system), Action(system), Offboard(system)
+    until(lambda: tel.health().is_armable, 10, "armable")
+    action.set_takeoff_altitude(3.0)
+    action.arm()
+    until(tel.armed, 5, "armed")
+    action.takeoff()
+    until(lambda: tel.flight_mode() == FlightMode.ALTCTL and tel.in_air(), 40, "ALTCTL after takeoff")
+
+    offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, -1.0, 0.0))
+    offboard.start()
+    until(lambda: tel.flight_mode() == FlightMode.OFFBOARD, 5, "OFFBOARD")
+    # Felt first: the vehicle reaches the commanded climb rate (1 s of S-curve, sim time).
+    until(lambda: tel.velocity_ned().down_m_s < -0.95, 20, lambda: f"climbing at 1 m/s: {tel.velocity_ned()}")
+    h0, t0 = tel.position().relative_altitude_m, time.monotonic()
+    samples = []
+    while time.monotonic() - t0 < 1.5:
+        samples.append(tel.velocity_ned().down_m_s)
+        time.sleep(0.05)
+    h1 = tel.position().relative_altitude_m
+    # Measured: every sample −1.00 or −0.99 m/s (one cm/s quantum); 7.6 m climbed in the
+    # 1.5 s of wall time at --speed 5 (1.5 m if the sim only kept real time).
+    assert all(abs(v + 1.0) <= 0.02 for v in samples), samples
+    assert h1 - h0 > 1.0, f"climbed {h1 - h0} m"
+    assert tel.flight_mode() == FlightMode.OFFBOARD
+
+    # Zero velocity: the climb brakes and the altitude holds (MAVSDK keeps streaming).
+    offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+    until(lambda: abs(tel.velocity_ned().down_m_s) < 0.01, 20, lambda: f"stopped: {tel.velocity_ned()}")
+    time.sleep(0.5)
+    h_stop = tel.position().relative_altitude_m
+    time.sleep(1.5)
+    h_later = tel.position().relative_altitude_m
+    # Measured: 0 mm of drift (relative_alt is in mm).
+    assert abs(h_later - h_stop) < 0.01, (h_stop, h_later)
+    assert tel.flight_mode() == FlightMode.OFFBOARD
+
+    # Body frame: turn at 10 deg/s (inside MC_YAWRATE_MAX, 0.2 rad/s), altitude held.
+    offboard.set_velocity_body(VelocityBodyYawspeed(0.0, 0.0, 0.0, 10.0))
+    rate = math.radians(10.0)
+    until(lambda: abs(tel.attitude_angular_velocity_body().yaw_rad_s - rate) < 0.005, 30,
+          lambda: f"turning at 10 deg/s: {tel.attitude_angular_velocity_body()}")
+    y0 = tel.attitude_euler().yaw_deg
+    time.sleep(0.5)
+    y1 = tel.attitude_euler().yaw_deg
+    # Measured: yaw rate 0.17450 rad/s (0.174533 asked); 25 deg turned in 0.5 s of wall time
+    # (2.5 s of sim time); the altitude unchanged to the mm.
+    assert (y1 - y0) % 360.0 > 5.0, (y0, y1)
+    assert abs(tel.position().relative_altitude_m - h_stop) < 0.01
+    offboard.stop()
+    until(lambda: tel.flight_mode() == FlightMode.HOLD, 5, "HOLD after offboard stop")
