@@ -103,6 +103,28 @@ def test_command_int_broadcast_and_other_targets(vehicle):
     assert not v.armed()
 
 
+def test_mission_protocol_empty_lists_and_refused_upload(vehicle):
+    """What QGroundControl and MAVProxy do on connect (download the mission, fence and rally
+    lists) gets an answer: each list is empty. An upload is refused at once with
+    MAV_MISSION_UNSUPPORTED and a STATUSTEXT, and no item is requested."""
+    v = vehicle
+    for mission_type in (mavlink.MAV_MISSION_TYPE_MISSION, mavlink.MAV_MISSION_TYPE_FENCE,
+                         mavlink.MAV_MISSION_TYPE_RALLY):
+        m = v.mark()
+        v.send("mission_request_list_send", 1, 1, mission_type)
+        count = v.wait("MISSION_COUNT", 3, since=m)
+        assert (count.count, count.mission_type) == (0, mission_type)
+    m = v.mark()
+    v.send("mission_count_send", 1, 1, 2, mavlink.MAV_MISSION_TYPE_MISSION)
+    ack = v.wait("MISSION_ACK", 3, since=m)
+    assert ack.type == mavlink.MAV_MISSION_UNSUPPORTED
+    assert "no mission storage" in v.wait_statustext("mission upload refused", since=m)
+    assert not v.since(m, "MISSION_REQUEST_INT") and not v.since(m, "MISSION_REQUEST")
+    m = v.mark()
+    v.send("mission_clear_all_send", 1, 1, mavlink.MAV_MISSION_TYPE_MISSION)
+    assert v.wait("MISSION_ACK", 3, since=m).type == mavlink.MAV_MISSION_ACCEPTED
+
+
 def params_file(values: dict) -> str:
     """A parameter file as the autopilot writes it (fcs::params::ParamStore::to_text)."""
     body = "# ftquad parameters v1\n" + "".join(f"{k} {v}\n" for k, v in values.items())

@@ -12,9 +12,10 @@ use crate::sim::{AUTOPILOT_COMPONENT_ID, FailureCommand, GeoOrigin, SYSTEM_ID};
 use fcs::params::{PARAMS, ParamStore};
 use mavlink::dialects::common::{
     AttitudeTargetTypemask, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA,
-    MESSAGE_INTERVAL_DATA, MavCmd, MavFrame, MavMessage, MavModeFlag, MavParamType, MavResult,
-    PARAM_VALUE_DATA, PositionTargetTypemask, SET_ATTITUDE_TARGET_DATA,
-    SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
+    MESSAGE_INTERVAL_DATA, MISSION_ACK_DATA, MISSION_COUNT_DATA, MavCmd, MavFrame, MavMessage,
+    MavMissionResult, MavMissionType, MavModeFlag, MavParamType, MavResult, PARAM_VALUE_DATA,
+    PositionTargetTypemask, SET_ATTITUDE_TARGET_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    TIMESYNC_DATA,
 };
 use mavlink::{MavHeader, Message};
 use nalgebra::{Quaternion, UnitQuaternion};
@@ -135,6 +136,7 @@ pub struct CoreConfig {
 enum RefusalKind {
     Setpoint,
     Param,
+    Mission,
 }
 
 /// The protocol state of the autopilot's GCS side.
@@ -145,8 +147,8 @@ pub struct GcsCore {
     links: Vec<LinkProto>,
     latest: Snapshot,
     have_snapshot: bool,
-    last_refusal_text_us: [Option<u64>; 2],
-    refusals_since_text: [u64; 2],
+    last_refusal_text_us: [Option<u64>; 3],
+    refusals_since_text: [u64; 3],
 }
 
 #[derive(Debug, Clone)]
@@ -194,8 +196,8 @@ impl GcsCore {
                 .collect(),
             latest: Snapshot::default(),
             have_snapshot: false,
-            last_refusal_text_us: [None; 2],
-            refusals_since_text: [0; 2],
+            last_refusal_text_us: [None; 3],
+            refusals_since_text: [0; 3],
         }
     }
 
@@ -353,6 +355,74 @@ impl GcsCore {
                 } else {
                     Disposition::Ignored // an answer to someone else's request
                 }
+            }
+            MavMessage::MISSION_REQUEST_LIST(d) => {
+                // No mission storage: the vehicle flies setpoints and scenario trajectories.
+                // "0 items" is the answer QGroundControl and MAVProxy need on connect (silence
+                // makes them retry and then report a failed transfer); per mission type.
+                out.push(Output::Send(
+                    Dest::Peer { link, peer },
+                    MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                        count: 0,
+                        target_system: origin.system_id,
+                        target_component: origin.component_id,
+                        mission_type: d.mission_type,
+                        opaque_id: 0,
+                    }),
+                ));
+                Disposition::Handled
+            }
+            MavMessage::MISSION_COUNT(d) => {
+                // An upload. An empty one clears, which holds already; any item is refused at
+                // once (no item is requested), with a text saying why.
+                let result = if d.count == 0 {
+                    MavMissionResult::MAV_MISSION_ACCEPTED
+                } else {
+                    self.refusal_text(
+                        RefusalKind::Mission,
+                        "mission upload refused: no mission storage",
+                        out,
+                    );
+                    MavMissionResult::MAV_MISSION_UNSUPPORTED
+                };
+                out.push(mission_ack(link, peer, origin, result, d.mission_type));
+                if d.count == 0 {
+                    Disposition::Handled
+                } else {
+                    Disposition::Refused
+                }
+            }
+            MavMessage::MISSION_CLEAR_ALL(d) => {
+                out.push(mission_ack(
+                    link,
+                    peer,
+                    origin,
+                    MavMissionResult::MAV_MISSION_ACCEPTED,
+                    d.mission_type,
+                ));
+                Disposition::Handled
+            }
+            // A request for an item of a list that is always empty.
+            MavMessage::MISSION_REQUEST_INT(d) => {
+                out.push(mission_ack(
+                    link,
+                    peer,
+                    origin,
+                    MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+                    d.mission_type,
+                ));
+                Disposition::Refused
+            }
+            #[allow(deprecated)]
+            MavMessage::MISSION_REQUEST(d) => {
+                out.push(mission_ack(
+                    link,
+                    peer,
+                    origin,
+                    MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+                    d.mission_type,
+                ));
+                Disposition::Refused
             }
             _ => Disposition::Ignored,
         }
@@ -820,6 +890,26 @@ impl GcsCore {
             }
         }
     }
+}
+
+/// A `MISSION_ACK` to the sender of a mission-protocol message.
+fn mission_ack(
+    link: usize,
+    peer: SocketAddr,
+    origin: Origin,
+    result: MavMissionResult,
+    mission_type: MavMissionType,
+) -> Output {
+    Output::Send(
+        Dest::Peer { link, peer },
+        MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+            target_system: origin.system_id,
+            target_component: origin.component_id,
+            mavtype: result,
+            mission_type,
+            opaque_id: 0,
+        }),
+    )
 }
 
 enum Decoded {

@@ -923,6 +923,113 @@ fn timesync_requests_are_answered_on_the_autopilot_clock() {
     assert!(out.is_empty(), "answers to others are not answered");
 }
 
+fn mission_acks(out: &[Output]) -> Vec<(MavMissionResult, MavMissionType)> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Send(Dest::Peer { .. }, MavMessage::MISSION_ACK(a)) => {
+                assert_eq!((a.target_system, a.target_component), (255, 190));
+                Some((a.mavtype, a.mission_type))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn the_mission_protocol_answers_an_empty_list_and_refuses_uploads_with_a_reason() {
+    // QGroundControl downloads the mission, fence and rally lists on connect; an autopilot that
+    // stays silent gets retries and a "mission transfer failed" error. We store none: each
+    // list is empty, clearing is accepted, an upload is refused before any item is requested.
+    let mut c = core(1);
+    for mission_type in [
+        MavMissionType::MAV_MISSION_TYPE_MISSION,
+        MavMissionType::MAV_MISSION_TYPE_FENCE,
+        MavMissionType::MAV_MISSION_TYPE_RALLY,
+    ] {
+        let (d, out) = run(
+            &mut c,
+            MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+                target_system: 1,
+                target_component: 1,
+                mission_type,
+            }),
+        );
+        assert_eq!(d, Disposition::Handled);
+        let [Output::Send(Dest::Peer { .. }, MavMessage::MISSION_COUNT(n))] = out.as_slice() else {
+            panic!("{out:?}")
+        };
+        assert_eq!((n.count, n.mission_type), (0, mission_type));
+        assert_eq!((n.target_system, n.target_component), (255, 190));
+
+        let (d, out) = run(
+            &mut c,
+            MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+                target_system: 1,
+                target_component: 1,
+                mission_type,
+            }),
+        );
+        assert_eq!(d, Disposition::Handled);
+        assert_eq!(
+            mission_acks(&out),
+            [(MavMissionResult::MAV_MISSION_ACCEPTED, mission_type)]
+        );
+    }
+
+    let upload = |count| {
+        MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        })
+    };
+    let (d, out) = run(&mut c, upload(3));
+    assert_eq!(d, Disposition::Refused);
+    assert_eq!(
+        mission_acks(&out),
+        [(
+            MavMissionResult::MAV_MISSION_UNSUPPORTED,
+            MavMissionType::MAV_MISSION_TYPE_MISSION
+        )]
+    );
+    assert_eq!(texts(&out), ["mission upload refused: no mission storage"]);
+    assert!(
+        !out.iter().any(|o| matches!(
+            o,
+            Output::Send(
+                _,
+                MavMessage::MISSION_REQUEST_INT(_) | MavMessage::MISSION_REQUEST(_)
+            )
+        )),
+        "no item may be requested for a refused upload: {out:?}"
+    );
+    // An empty upload is how some tools clear: accepted.
+    let (d, out) = run(&mut c, upload(0));
+    assert_eq!(d, Disposition::Handled);
+    assert_eq!(
+        mission_acks(&out)[0].0,
+        MavMissionResult::MAV_MISSION_ACCEPTED
+    );
+
+    // An item of the empty list does not exist.
+    let (d, out) = run(
+        &mut c,
+        MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq: 0,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }),
+    );
+    assert_eq!(d, Disposition::Refused);
+    assert_eq!(
+        mission_acks(&out)[0].0,
+        MavMissionResult::MAV_MISSION_INVALID_SEQUENCE
+    );
+}
+
 mod loopback {
     use super::super::hub::{Gcs, GcsConfig};
     use super::super::types::{Request, Snapshot, VehicleCommand};
