@@ -936,6 +936,7 @@ fn mission_acks(out: &[Output]) -> Vec<(MavMissionResult, MavMissionType)> {
 }
 
 #[test]
+#[allow(deprecated)] // checks that the deprecated MISSION_REQUEST is not sent either
 fn the_mission_protocol_answers_an_empty_list_and_refuses_uploads_with_a_reason() {
     // QGroundControl downloads the mission, fence and rally lists on connect; an autopilot that
     // stays silent gets retries and a "mission transfer failed" error. We store none: each
