@@ -176,6 +176,18 @@ pub fn load_params(
     use anyhow::Context;
     let (mut params, mut problems) = initial_params(scenario, law);
     if let Some(path) = path {
+        // Temporaries of writers killed between write and rename (reliability.md).
+        match link::gcs::persist::remove_stale_temporaries(path) {
+            Ok(0) => {}
+            Ok(n) => problems.push(format!(
+                "{}: removed {n} stale temporary file(s) of killed writers",
+                path.display()
+            )),
+            Err(e) => problems.push(format!(
+                "{}: could not sweep stale temporaries: {e}",
+                path.display()
+            )),
+        }
         match std::fs::read_to_string(path) {
             Ok(text) => {
                 let report = params

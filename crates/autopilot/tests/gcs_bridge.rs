@@ -316,3 +316,36 @@ fn offboard_stream_liveness_is_kept_on_the_wall_clock_when_the_sim_runs_faster()
         sim.texts()
     );
 }
+
+#[test]
+fn loading_the_parameter_file_sweeps_temporaries_of_killed_writers() {
+    // A SIGKILL between write and rename leaves `.params.txt.tmp<pid>`; the next start removes
+    // it (its writer is dead) and says so, and reads the real file as before.
+    let scenario =
+        Scenario::from_toml_str(sil::up::INTERACTIVE_SCENARIO, "interactive.toml").unwrap();
+    let d = tempfile::tempdir().unwrap();
+    let path = d.path().join("params.txt");
+    let mut saved = fcs::params::ParamStore::new();
+    saved.set("DOBC_EN", 0.0).unwrap();
+    std::fs::write(&path, saved.to_text()).unwrap();
+    let mut child = std::process::Command::new("true").spawn().unwrap();
+    let dead = child.id();
+    assert!(child.wait().unwrap().success());
+    let stale = d.path().join(format!(".params.txt.tmp{dead}"));
+    std::fs::write(&stale, "DOBC_EN 1\nhalf a li").unwrap();
+
+    let (params, problems) =
+        autopilot::gcs_bridge::load_params(&scenario, Law::Dobc, Some(&path)).unwrap();
+    assert!(!stale.exists(), "stale temporary kept: {problems:?}");
+    assert!(
+        problems
+            .iter()
+            .any(|p| p.contains("removed 1 stale temporary")),
+        "{problems:?}"
+    );
+    assert_eq!(
+        params.get("DOBC_EN"),
+        Some(0.0),
+        "the real file was not the one read"
+    );
+}
