@@ -91,10 +91,20 @@ fn exchange(proxy: SocketAddr, n: u32, gap: Duration, settle: Duration) -> Vec<(
         sent_at.insert(i, Instant::now());
         c.send_to(&payload, proxy).unwrap();
     }
+    // Wait for the stragglers up to `settle`, and no longer once everything sent is back (a
+    // loaded machine can hold the proxy thread off the CPU for tens of milliseconds).
     let end = Instant::now() + settle;
-    while Instant::now() < end {
+    let all_back = |got: &Vec<(u32, Duration)>| {
+        got.iter()
+            .map(|g| g.0)
+            .collect::<std::collections::HashSet<_>>()
+            .len()
+            == n as usize
+    };
+    while Instant::now() < end && !all_back(&got) {
         drain(&mut got, &sent_at);
     }
+    drain(&mut got, &sent_at); // duplicates that arrive with the last ones
     got
 }
 
@@ -164,11 +174,13 @@ fn decisions_are_a_function_of_seed_direction_and_index_at_the_configured_rates(
 fn a_transparent_proxy_forwards_everything_both_ways_in_order_and_learns_the_client() {
     let echo = Echo::start();
     let proxy = Proxy::start(config(echo.addr, Impairment::NONE, Impairment::NONE, 1)).unwrap();
+    // Settle up to 2 s: without impairments everything comes back, so the wait ends as soon as
+    // it has (a 100 ms settle once lost the tail to a CI machine busy with other tests).
     let got = exchange(
         proxy.local_addr(),
         2000,
         Duration::from_micros(100),
-        Duration::from_millis(100),
+        Duration::from_secs(2),
     );
     let seqs: Vec<u32> = got.iter().map(|g| g.0).collect();
     assert_eq!(seqs, (0..2000).collect::<Vec<_>>());
