@@ -691,6 +691,8 @@ impl FlightComputer {
                 status.df_hat[3],
             ],
             motor_fault: flagged,
+            sim_rx_dropped: self.sim_watch.counts.0,
+            sim_rx_refused: self.sim_watch.counts.1,
         });
     }
 }

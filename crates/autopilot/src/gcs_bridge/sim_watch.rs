@@ -24,7 +24,8 @@
 //!   of starting it over.
 //! - **Drop counters.** What the sim link dropped (framing) or refused (validation) is
 //!   reported in the log and as a `STATUSTEXT` at most every [`DROP_REPORT_PERIOD`] when it
-//!   grew ("sim rx: 12 dropped, 3 refused").
+//!   grew ("sim rx: 12 dropped, 3 refused"), and as `NAMED_VALUE_INT` `SIM_DROP` /
+//!   `SIM_INVAL` (through the telemetry snapshot) whenever they move.
 
 use super::{FlightComputer, Start};
 use dobc::StepStatus;
@@ -65,6 +66,8 @@ pub(crate) struct SimWatch {
     /// Last drop report, and the counts it reported.
     last_drop_report: Option<Instant>,
     reported: (u64, u64),
+    /// The latest (dropped, refused) counts, for the telemetry snapshot.
+    pub(crate) counts: (u64, u64),
 }
 
 impl SimWatch {
@@ -153,6 +156,7 @@ impl FlightComputer {
 
     fn report_sim_drops(&mut self, link: &AutopilotLink, now: Instant) {
         let counts = (link.link_stats().dropped(), link.stats().refused);
+        self.sim_watch.counts = counts;
         if counts == self.sim_watch.reported
             || self
                 .sim_watch

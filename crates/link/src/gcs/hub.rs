@@ -512,7 +512,9 @@ impl HubTask {
     fn second(&mut self, out: &mut Vec<Output>) {
         out.push(Output::Send(Dest::All, self.core.heartbeat()));
         let boot_ms = (self.core.latest().time_us / 1000).min(u64::from(u32::MAX)) as u32;
-        self.report.second(&self.counters, boot_ms, out); // reliability: report.rs
+        let latest = self.core.latest();
+        let sim = (latest.sim_rx_dropped, latest.sim_rx_refused);
+        self.report.second(&self.counters, sim, boot_ms, out); // reliability: report.rs
         let now = Instant::now();
         for (i, l) in self.links.iter_mut().enumerate() {
             l.peers.expire(now);

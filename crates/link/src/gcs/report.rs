@@ -115,14 +115,23 @@ fn named_value_int(name: &str, value: u64, time_boot_ms: u32) -> MavMessage {
 #[derive(Debug, Default)]
 pub struct DropReport {
     last: InputTotals,
+    last_sim: (u64, u64),
     texted: InputTotals,
     last_text: Option<Instant>,
 }
 
 impl DropReport {
     /// Once a second: telemetry when a counter moved, a text and a log line at most every
-    /// [`TEXT_PERIOD`] when something was rejected. `time_boot_ms` is the autopilot clock.
-    pub fn second(&mut self, c: &GcsCounters, time_boot_ms: u32, out: &mut Vec<Output>) {
+    /// [`TEXT_PERIOD`] when something was rejected. `sim` is the sim link's (dropped,
+    /// refused) from the latest snapshot (its texts come from the control loop);
+    /// `time_boot_ms` is the autopilot clock.
+    pub fn second(
+        &mut self,
+        c: &GcsCounters,
+        sim: (u64, u64),
+        time_boot_ms: u32,
+        out: &mut Vec<Output>,
+    ) {
         let t = InputTotals::of(c);
         let moved = (t.dropped, t.refused, t.not_for_us, t.signature_failures())
             != (
@@ -143,6 +152,15 @@ impl DropReport {
                     named_value_int(name, v, time_boot_ms),
                 ));
             }
+        }
+        if sim != self.last_sim {
+            for (name, v) in [("SIM_DROP", sim.0), ("SIM_INVAL", sim.1)] {
+                out.push(Output::Send(
+                    Dest::All,
+                    named_value_int(name, v, time_boot_ms),
+                ));
+            }
+            self.last_sim = sim;
         }
         self.last = t;
         let due = self.last_text.is_none_or(|at| at.elapsed() >= TEXT_PERIOD);

@@ -252,6 +252,11 @@ pub struct Snapshot {
     pub df_hat_n: [f64; 4],
     /// Per motor: the fault detector flags it.
     pub motor_fault: [bool; 4],
+    /// What the sim link dropped at framing and refused by validation so far (reliability:
+    /// sent to the ground as `NAMED_VALUE_INT` `SIM_DROP` / `SIM_INVAL` when they move).
+    pub sim_rx_dropped: u64,
+    /// See [`Snapshot::sim_rx_dropped`].
+    pub sim_rx_refused: u64,
 }
 
 impl Default for Snapshot {
@@ -277,6 +282,8 @@ impl Default for Snapshot {
             force_max_n: 1.0,
             df_hat_n: [0.0; 4],
             motor_fault: [false; 4],
+            sim_rx_dropped: 0,
+            sim_rx_refused: 0,
         }
     }
 }
