@@ -687,15 +687,25 @@ impl HubTask {
 
     /// Adds one frame to the link's outgoing datagram for `to` (`None`: every peer), sending
     /// the datagram first when the frame would not fit.
+    ///
+    /// A peer gets frames from two datagrams, the link-wide one and its own; so that it
+    /// receives them in the order of their sequence numbers, the datagram a frame does not go
+    /// into is sent first when it holds anything for that peer. (Without this, an answer
+    /// waiting in a peer datagram while the link-wide one filled up and went out arrived after
+    /// later frames: MAVProxy counted 256 frames lost at each such swap.)
     fn queue(l: &mut LinkIo, c: &LinkCounters, to: Option<SocketAddr>, frame: &[u8]) {
         match to {
             None => {
+                for at in 0..l.batch_peer.len() {
+                    Self::send_datagram(l, c, Some(at));
+                }
                 if !l.batch_all.is_empty() && l.batch_all.len() + frame.len() > DATAGRAM_OUT_MAX {
                     Self::send_datagram(l, c, None);
                 }
                 l.batch_all.extend_from_slice(frame);
             }
             Some(peer) => {
+                Self::send_datagram(l, c, None);
                 let at = match l.batch_peer.iter().position(|(p, _)| *p == peer) {
                     Some(at) => at,
                     None => {
@@ -798,6 +808,75 @@ fn signature_ok(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_peer_receives_frames_in_the_order_of_their_sequence_numbers() {
+        // Answers to one peer interleaved with link-wide telemetry that overflows datagrams:
+        // what a refused PARAM_SET (answer + STATUSTEXT) amid the streams produces.
+        use crate::frame::{Parsed, parse_frame};
+        use mavlink::dialects::common::{MavMessage, PARAM_VALUE_DATA, STATUSTEXT_DATA};
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        let _in_runtime = rt.enter();
+        let rx = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        rx.set_read_timeout(Some(Duration::from_millis(200)))
+            .unwrap();
+        let tx = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        tx.set_nonblocking(true).unwrap();
+        let peer = rx.local_addr().unwrap();
+        let mut l = LinkIo {
+            socket: Arc::new(tokio::net::UdpSocket::from_std(tx).unwrap()),
+            encoder: Encoder::new(1, 1),
+            peers: PeerTable::fixed(peer),
+            tlog: None,
+            buf: Vec::new(),
+            batch_all: Vec::with_capacity(DATAGRAM_OUT_MAX),
+            batch_peer: Vec::new(),
+            last_dropped: 0,
+            last_frames: 0,
+            signing: None,
+        };
+        // tokio's try_send_to needs the socket's write readiness known to the reactor.
+        rt.block_on(l.socket.writable()).unwrap();
+        let c = LinkCounters::default();
+        let answer = MavMessage::PARAM_VALUE(PARAM_VALUE_DATA::default());
+        let text = MavMessage::STATUSTEXT(STATUSTEXT_DATA::default());
+        let mut sent = 0u32;
+        for round in 0..20 {
+            let (message, to) = if round % 4 == 0 {
+                (&answer, Some(peer))
+            } else {
+                (&text, None)
+            };
+            for _ in 0..1 + round % 3 {
+                let mut frame = Vec::new();
+                l.encoder.encode(message, &mut frame);
+                HubTask::queue(&mut l, &c, to, &frame);
+                sent += 1;
+            }
+        }
+        for at in 0..l.batch_peer.len() {
+            HubTask::send_datagram(&mut l, &c, Some(at));
+        }
+        HubTask::send_datagram(&mut l, &c, None);
+
+        let mut seqs = Vec::new();
+        let mut buf = [0u8; 2048];
+        while let Ok(n) = rx.recv(&mut buf) {
+            let mut k = 0;
+            while k < n {
+                let (used, parsed) = parse_frame(&buf[k..n]);
+                if let Parsed::Frame(f) = parsed {
+                    seqs.push(u32::from(f.header.sequence));
+                }
+                k += used.max(1);
+            }
+        }
+        assert_eq!(c.send_errors.load(Ordering::Relaxed), 0);
+        assert_eq!(seqs, (0..sent).collect::<Vec<_>>());
+    }
 
     #[test]
     fn peer_table_keeps_every_speaker_expires_silent_ones_and_is_bounded() {
