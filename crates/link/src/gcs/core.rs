@@ -424,6 +424,26 @@ impl GcsCore {
                 ));
                 Disposition::Refused
             }
+            // No file service: FTP requests are answered at once (a NAK, see `ftp`), so tools
+            // that try FTP first fall back without waiting for a timeout. A NAK counts as
+            // Refused (not served), like the mission requests above; another server's
+            // ACK/NAK is not answered.
+            MavMessage::FILE_TRANSFER_PROTOCOL(d) => {
+                match super::ftp::answer(d, origin.system_id, origin.component_id) {
+                    Some((reply, served)) => {
+                        out.push(Output::Send(
+                            Dest::Peer { link, peer },
+                            MavMessage::FILE_TRANSFER_PROTOCOL(reply),
+                        ));
+                        if served {
+                            Disposition::Handled
+                        } else {
+                            Disposition::Refused
+                        }
+                    }
+                    None => Disposition::Ignored,
+                }
+            }
             _ => Disposition::Ignored,
         }
     }

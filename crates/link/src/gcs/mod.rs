@@ -29,6 +29,7 @@
 
 pub mod core;
 pub mod encode;
+mod ftp;
 pub mod hub;
 pub mod mode;
 pub mod persist;

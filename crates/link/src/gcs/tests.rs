@@ -1031,6 +1031,194 @@ fn the_mission_protocol_answers_an_empty_list_and_refuses_uploads_with_a_reason(
     );
 }
 
+/// A `FILE_TRANSFER_PROTOCOL` request: header fields, then `data`.
+fn ftp_request(seq: u16, session: u8, opcode: u8, offset: u32, data: &[u8]) -> MavMessage {
+    let mut payload = [0u8; 251];
+    payload[0..2].copy_from_slice(&seq.to_le_bytes());
+    payload[2] = session;
+    payload[3] = opcode;
+    payload[4] = u8::try_from(data.len()).unwrap();
+    payload[8..12].copy_from_slice(&offset.to_le_bytes());
+    payload[12..12 + data.len()].copy_from_slice(data);
+    MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+        target_network: 0,
+        target_system: 1,
+        target_component: 1,
+        payload,
+    })
+}
+
+/// The one FTP answer in `out`: (destination, target system, target component, payload).
+fn ftp_answer(out: &[Output]) -> (Dest, u8, u8, [u8; 251]) {
+    let answers: Vec<_> = out
+        .iter()
+        .filter_map(|o| match o {
+            Output::Send(dest, MavMessage::FILE_TRANSFER_PROTOCOL(f)) => {
+                Some((*dest, f.target_system, f.target_component, f.payload))
+            }
+            _ => None,
+        })
+        .collect();
+    assert_eq!(answers.len(), 1, "{out:?}");
+    assert_eq!(out.len(), 1, "nothing but the answer: {out:?}");
+    answers[0]
+}
+
+#[test]
+fn ftp_requests_get_a_nak_at_once_so_tools_fall_back() {
+    const ACK: u8 = 128;
+    const NAK: u8 = 129;
+    let mut c = core(1);
+
+    // MAVProxy's first request on connect: OpenFileRO of the parameter file (session 0, its
+    // sequence number running).
+    let (d, out) = run(&mut c, ftp_request(41, 0, 4, 0, b"@PARAM/param.pck"));
+    assert_eq!(d, Disposition::Refused);
+    let (dest, sys, comp, p) = ftp_answer(&out);
+    assert_eq!(
+        dest,
+        Dest::Peer {
+            link: 0,
+            peer: peer()
+        }
+    );
+    assert_eq!((sys, comp), (255, 190), "addressed to the sender");
+    assert_eq!(u16::from_le_bytes([p[0], p[1]]), 42, "seq_number + 1");
+    assert_eq!(p[2], 0, "session");
+    assert_eq!(p[3], NAK);
+    assert_eq!(p[4], 1, "size: the error code alone");
+    assert_eq!(p[5], 4, "req_opcode = OpenFileRO");
+    assert_eq!(p[12], MavFtpErr::MAV_FTP_ERR_FILENOTFOUND as u8);
+    assert!(p[13..].iter().all(|&b| b == 0), "no data beyond the code");
+
+    // Every opcode, by what a server without files answers (and seq 0xFFFF wraps to 0).
+    for (opcode, want) in [
+        (0u8, None),                                       // None: always ACKed
+        (1, Some(MavFtpErr::MAV_FTP_ERR_INVALIDSESSION)),  // TerminateSession
+        (2, None),                                         // ResetSessions: nothing to reset
+        (3, Some(MavFtpErr::MAV_FTP_ERR_EOF)),             // ListDirectory: no entries
+        (5, Some(MavFtpErr::MAV_FTP_ERR_INVALIDSESSION)),  // ReadFile
+        (6, Some(MavFtpErr::MAV_FTP_ERR_UNKNOWNCOMMAND)),  // CreateFile
+        (7, Some(MavFtpErr::MAV_FTP_ERR_INVALIDSESSION)),  // WriteFile
+        (14, Some(MavFtpErr::MAV_FTP_ERR_FILENOTFOUND)),   // CalcFileCRC32
+        (15, Some(MavFtpErr::MAV_FTP_ERR_INVALIDSESSION)), // BurstReadFile
+        (16, Some(MavFtpErr::MAV_FTP_ERR_UNKNOWNCOMMAND)), // ListDirectoryWithTime
+        (99, Some(MavFtpErr::MAV_FTP_ERR_UNKNOWNCOMMAND)), // undefined
+    ] {
+        let (d, out) = run(&mut c, ftp_request(u16::MAX, 3, opcode, 77, b"/"));
+        let (_, _, _, p) = ftp_answer(&out);
+        assert_eq!(u16::from_le_bytes([p[0], p[1]]), 0, "opcode {opcode}");
+        assert_eq!(
+            (p[2], p[5]),
+            (3, opcode),
+            "opcode {opcode}: session, req_opcode"
+        );
+        assert_eq!(
+            u32::from_le_bytes([p[8], p[9], p[10], p[11]]),
+            77,
+            "offset kept"
+        );
+        match want {
+            None => {
+                assert_eq!(
+                    (d, p[3], p[4]),
+                    (Disposition::Handled, ACK, 0),
+                    "opcode {opcode}"
+                );
+            }
+            Some(e) => {
+                assert_eq!(d, Disposition::Refused, "opcode {opcode}");
+                assert_eq!((p[3], p[4], p[12]), (NAK, 1, e as u8), "opcode {opcode}");
+            }
+        }
+    }
+
+    // Another server's ACK or NAK is not a request: not answered (no loop between servers).
+    for opcode in [ACK, NAK] {
+        let (d, out) = run(&mut c, ftp_request(5, 0, opcode, 0, &[1]));
+        assert_eq!(d, Disposition::Ignored);
+        assert!(out.is_empty(), "{out:?}");
+    }
+    // For another system: not ours.
+    let mut other = ftp_request(5, 0, 4, 0, b"x");
+    if let MavMessage::FILE_TRANSFER_PROTOCOL(f) = &mut other {
+        f.target_system = 2;
+    }
+    assert_eq!(run(&mut c, other).0, Disposition::NotForUs);
+
+    // A declared size beyond the 239 data bytes: InvalidDataSize.
+    let mut big = ftp_request(9, 0, 4, 0, b"x");
+    if let MavMessage::FILE_TRANSFER_PROTOCOL(f) = &mut big {
+        f.payload[4] = 255;
+    }
+    let (d, out) = run(&mut c, big);
+    let (_, _, _, p) = ftp_answer(&out);
+    assert_eq!(d, Disposition::Refused);
+    assert_eq!(
+        (p[3], p[12]),
+        (NAK, MavFtpErr::MAV_FTP_ERR_INVALIDDATASIZE as u8)
+    );
+
+    // Truncated payloads (MAVLink 2 drops trailing zeros; a sender may cut the header short)
+    // and garbage: each decodes (zero-filled) and is answered or ignored, never a panic.
+    let full = {
+        let MavMessage::FILE_TRANSFER_PROTOCOL(f) = ftp_request(7, 1, 4, 0, b"@PARAM/param.pck")
+        else {
+            unreachable!()
+        };
+        let mut v = vec![f.target_network, f.target_system, f.target_component];
+        v.extend_from_slice(&f.payload);
+        v
+    };
+    for len in 0..=full.len() {
+        let m =
+            <MavMessage as mavlink::Message>::parse(mavlink::MavlinkVersion::V2, 110, &full[..len])
+                .expect("MAVLink 2 zero-fills a short payload");
+        let (d, out) = run(&mut c, m);
+        let (_, _, _, p) = ftp_answer(&out);
+        // The opcode is payload byte 3 (frame byte 6): cut before it, the request reads as
+        // opcode None (ACKed); from there on it is the OpenFileRO, refused.
+        if len <= 6 {
+            assert_eq!(
+                (d, p[3], p[5]),
+                (Disposition::Handled, ACK, 0),
+                "{len} bytes"
+            );
+        } else {
+            assert_eq!(
+                (d, p[3], p[5]),
+                (Disposition::Refused, NAK, 4),
+                "{len} bytes"
+            );
+        }
+    }
+    let mut x: u32 = 0x1234_5678;
+    for _ in 0..2000 {
+        let mut payload = [0u8; 251];
+        for b in &mut payload {
+            // xorshift32: deterministic garbage
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            *b = x as u8;
+        }
+        let m = MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+            target_network: payload[0],
+            target_system: 1,
+            target_component: payload[1] & 1,
+            payload,
+        });
+        let (d, out) = run(&mut c, m);
+        let op = payload[3];
+        if op == ACK || op == NAK {
+            assert_eq!(d, Disposition::Ignored);
+        } else {
+            let (_, _, _, p) = ftp_answer(&out);
+            assert_eq!(p[5], op);
+        }
+    }
+}
+
 mod loopback {
     use super::super::hub::{Gcs, GcsConfig};
     use super::super::types::{Request, Snapshot, VehicleCommand};
