@@ -50,7 +50,11 @@ class MavProxy:
         self.proc = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, bufsize=0, env=env, cwd=state_dir,
                                      start_new_session=True)
+        self.state_dir = state_dir
         self.lines: list[str] = []
+        #: When each line of :attr:`lines` was read (``time.monotonic()``).
+        self.line_times: list[float] = []
+        self.last_read = time.monotonic()
         #: The line being printed: the prompt "Mode(N)> " stays here until something follows.
         self.partial = ""
         #: The output position of the line :meth:`expect` last matched (a mode's prompt may share
@@ -66,9 +70,12 @@ class MavProxy:
         while True:
             chunk = os.read(fd, 65536)
             text = decoder.decode(chunk, final=not chunk)
+            now = time.monotonic()
             with self._cond:
                 *done, self.partial = (self.partial + text).split("\n")
                 self.lines.extend(done)
+                self.line_times.extend([now] * len(done))
+                self.last_read = now
                 self._cond.notify_all()
             if not chunk:
                 return
@@ -102,6 +109,12 @@ class MavProxy:
                     tail = "\n".join((self.lines + [self.partial])[-40:])
                     raise AssertionError(f"MAVProxy printed no {pattern!r} within {timeout} s; last lines:\n{tail}")
                 self._cond.wait(min(left, 0.1))
+
+    def time_at(self, k: int) -> float:
+        """When output line ``k`` was read (``time.monotonic()``; for the line still being
+        printed, :attr:`partial`, when its last part was)."""
+        with self._cond:
+            return self.line_times[k] if k < len(self.line_times) else self.last_read
 
     def output(self, since: int = 0) -> list[str]:
         with self._cond:
@@ -142,10 +155,9 @@ def mavproxy_and_vehicle(start_sim, tmp_path):
     try:
         v.wait_heartbeat(timeout=20)
         v.wait("SYS_STATUS", 20, lambda m: m.onboard_control_sensors_health & 1)
-        # `set param_ftp false`: MAVProxy first asks for the parameters over MAVFTP, which the
-        # autopilot does not serve; without this its download starts after the FTP request
-        # times out (measured 11.4 s after connecting).
-        mp = MavProxy(listen_url(mp_url), tmp_path / "mavproxy", ["--cmd=set param_ftp false"])
+        # MAVProxy's defaults: it first asks for the parameters over MAVFTP, which the
+        # autopilot answers with a NAK (no file service), then falls back to PARAM_REQUEST_LIST.
+        mp = MavProxy(listen_url(mp_url), tmp_path / "mavproxy", [])
         yield mp, v
     finally:
         if mp is not None:
@@ -172,16 +184,27 @@ def test_mavproxy_connects_fetches_params_arms_flies_shows_df_and_lands(mavproxy
     # Heartbeat and mode. The heartbeat says MAV_AUTOPILOT_GENERIC (interface.md), and pymavlink
     # names PX4 modes only for MAV_AUTOPILOT_PX4: MAVProxy prints the number, ALTCTL = 2 << 16.
     mp.expect(r"Detected vehicle 1:1 on link 0", timeout=15)
+    detected = mp.time_at(mp.at)
     mp.expect(r"online system 1")
     mp.expect(rf"Mode Mode\({custom_mode('ALTCTL')}\)")
     m = mp.send("status HEARTBEAT")
     mp.expect(rf"HEARTBEAT \{{type : 2, autopilot : 0, base_mode : 1, custom_mode : {custom_mode('ALTCTL')},",
               since=m)
 
-    # The parameter list: MAVProxy fetches it on connect (PARAM_REQUEST_LIST, FTP off); it holds
-    # as many as the autopilot lists on the other link.
+    # The parameter list: MAVProxy fetches it on connect; it holds as many as the autopilot
+    # lists on the other link.
     count = int(mp.expect(r"Received (\d+) parameters", timeout=10).group(1))
+    took = mp.time_at(mp.at) - detected
     assert count == len(v.param_list()) > 40, count
+    # MAVFTP first: its OpenFileRO of @PARAM/param.pck got the autopilot's NAK (FileNotFound)
+    # and the message protocol took over at once. Measured 1.45-1.64 s from "Detected vehicle"
+    # to "Received N parameters" (8 runs; the extra ~1 s over `set param_ftp false`, 0.49 s,
+    # is MAVProxy's 1 Hz fetch check after the FTP callback fails). Before the NAK it waited
+    # for its FTP timeout: 11.4 s after starting MAVProxy (measured then; 2.4-2.5 s now).
+    open_ro, nak = ftp_param_exchange(mp)
+    assert open_ro.startswith(b"@PARAM/param.pck"), open_ro
+    assert nak == {"opcode": 129, "req_opcode": 4, "size": 1, "error": 10}, nak
+    assert took < 5.0, f"parameters {took:.2f} s after connecting (FTP fallback too slow?)"
     m = mp.send("param show DOBC_EN")
     mp.expect(r"DOBC_EN\s+1\.0\b", since=m)
 
@@ -272,6 +295,33 @@ def test_mavproxy_connects_fetches_params_arms_flies_shows_df_and_lands(mavproxy
     # once, without retries, so a loss would have shown above as a missing ACK.
     packets, lost = link_counts(mp)
     assert packets > 2000 and lost == 0, (packets, lost)
+
+
+def ftp_param_exchange(mp: MavProxy, timeout: float = 5.0) -> tuple[bytes, dict[str, int]]:
+    """From MAVProxy's own ``mav.tlog``: the file name of its first FTP OpenFileRO and the
+    autopilot's answer to it (opcode, req_opcode, size, data[0]), matched by sequence number."""
+    from pymavlink import mavutil
+
+    deadline = time.monotonic() + timeout
+    while True:
+        request = answer = None
+        log = mavutil.mavlink_connection(str(mp.state_dir / "mav.tlog"))
+        try:
+            while (m := log.recv_match(type="FILE_TRANSFER_PROTOCOL")) is not None:
+                p = bytes(m.payload)
+                seq, opcode, size, req_opcode = int.from_bytes(p[0:2], "little"), p[3], p[4], p[5]
+                if request is None and m.get_srcSystem() != 1 and opcode == 4:
+                    request = (seq, p[12:12 + size])
+                elif request is not None and m.get_srcSystem() == 1 and seq == (request[0] + 1) % 65536:
+                    answer = {"opcode": opcode, "req_opcode": req_opcode, "size": size, "error": p[12]}
+                    break
+        finally:
+            log.close()
+        if answer is not None:
+            return request[1], answer
+        if time.monotonic() > deadline:
+            raise AssertionError(f"no FTP OpenFileRO and answer in MAVProxy's tlog: {request}")
+        time.sleep(0.2)
 
 
 def link_counts(mp: MavProxy) -> tuple[int, int]:
