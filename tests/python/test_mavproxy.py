@@ -347,14 +347,10 @@ def test_mavproxy_refused_param_set_and_frame_order(mavproxy_and_vehicle):
     m = mp.send("param show DOBC_A2")
     mp.expect(rf"DOBC_A2\s+{re.escape(str(a2))}\b", since=m)
 
-    # Frame order on the wire. Known bug of the autopilot's GCS transport: the refusal's
-    # PARAM_VALUE (queued in the datagram for the asking peer) is overtaken by the link-wide
-    # datagram holding its STATUSTEXT and telemetry with later sequence numbers, so MAVProxy
-    # counts 256 frames "lost" per refusal (1 + 254 + 1 over the swapped pair; measured 768 for
-    # its 3 tries, in every run, and 0 in the flight above, which has no refusal).
+    # Frame order on the wire: the refusal's PARAM_VALUE (in the datagram for the asking peer)
+    # and its STATUSTEXT (link-wide) must arrive in sequence order. Before the hub sent the
+    # other datagram first, the answer was overtaken and MAVProxy counted 256 frames "lost" per
+    # refusal (768 for its 3 tries, in every run); since then 0.
     packets, lost = link_counts(mp)
     assert packets > 500, packets
-    if lost > 0 and lost % 256 == 0:
-        pytest.xfail(f"autopilot reorders a refused PARAM_SET's answer behind later frames: "
-                     f"MAVProxy counts {lost} lost of {packets}")
     assert lost == 0, (packets, lost)
