@@ -12,10 +12,10 @@ use crate::sim::{AUTOPILOT_COMPONENT_ID, FailureCommand, GeoOrigin, SYSTEM_ID};
 use fcs::params::{PARAMS, ParamStore};
 use mavlink::dialects::common::{
     AttitudeTargetTypemask, COMMAND_ACK_DATA, COMMAND_INT_DATA, COMMAND_LONG_DATA,
-    MESSAGE_INTERVAL_DATA, MISSION_ACK_DATA, MISSION_COUNT_DATA, MavCmd, MavFrame, MavMessage,
-    MavMissionResult, MavMissionType, MavModeFlag, MavParamType, MavResult, PARAM_VALUE_DATA,
-    PositionTargetTypemask, SET_ATTITUDE_TARGET_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
-    TIMESYNC_DATA,
+    MESSAGE_INTERVAL_DATA, MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_REQUEST_INT_DATA, MavCmd,
+    MavFrame, MavMessage, MavMissionResult, MavMissionType, MavModeFlag, MavParamType, MavResult,
+    PARAM_VALUE_DATA, PositionTargetTypemask, SET_ATTITUDE_TARGET_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
 };
 use mavlink::{MavHeader, Message};
 use nalgebra::{Quaternion, UnitQuaternion};
@@ -402,25 +402,20 @@ impl GcsCore {
                 ));
                 Disposition::Handled
             }
-            // A request for an item of a list that is always empty.
-            MavMessage::MISSION_REQUEST_INT(d) => {
-                out.push(mission_ack(
-                    link,
-                    peer,
-                    origin,
-                    MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
-                    d.mission_type,
-                ));
-                Disposition::Refused
-            }
+            // A request for an item of a list that is always empty (MISSION_REQUEST is the
+            // deprecated form, still sent by older tools).
             #[allow(deprecated)]
-            MavMessage::MISSION_REQUEST(d) => {
+            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA { mission_type, .. })
+            | MavMessage::MISSION_REQUEST(mavlink::dialects::common::MISSION_REQUEST_DATA {
+                mission_type,
+                ..
+            }) => {
                 out.push(mission_ack(
                     link,
                     peer,
                     origin,
                     MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
-                    d.mission_type,
+                    *mission_type,
                 ));
                 Disposition::Refused
             }

@@ -1029,6 +1029,24 @@ fn the_mission_protocol_answers_an_empty_list_and_refuses_uploads_with_a_reason(
         mission_acks(&out)[0].0,
         MavMissionResult::MAV_MISSION_INVALID_SEQUENCE
     );
+    // The same for the deprecated MISSION_REQUEST, with its mission type echoed.
+    let (d, out) = run(
+        &mut c,
+        MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+            seq: 0,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
+        }),
+    );
+    assert_eq!(d, Disposition::Refused);
+    assert_eq!(
+        mission_acks(&out),
+        [(
+            MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+            MavMissionType::MAV_MISSION_TYPE_FENCE
+        )]
+    );
 }
 
 /// A `FILE_TRANSFER_PROTOCOL` request: header fields, then `data`.
