@@ -187,6 +187,8 @@ def test_mavproxy_connects_fetches_params_arms_flies_shows_df_and_lands(mavproxy
     detected = mp.time_at(mp.at)
     mp.expect(r"online system 1")
     mp.expect(rf"Mode Mode\({custom_mode('ALTCTL')}\)")
+    # No geofence is reported as absent and healthy: MAVProxy's fence module stays quiet (with
+    # the health bit clear it said "fence breach" on every connect).
     m = mp.send("status HEARTBEAT")
     mp.expect(rf"HEARTBEAT \{{type : 2, autopilot : 0, base_mode : 1, custom_mode : {custom_mode('ALTCTL')},",
               since=m)
@@ -194,6 +196,7 @@ def test_mavproxy_connects_fetches_params_arms_flies_shows_df_and_lands(mavproxy
     # The parameter list: MAVProxy fetches it on connect; it holds as many as the autopilot
     # lists on the other link.
     count = int(mp.expect(r"Received (\d+) parameters", timeout=10).group(1))
+    assert not [line for line in mp.output() if "fence breach" in line], mp.output()
     took = mp.time_at(mp.at) - detected
     assert count == len(v.param_list()) > 40, count
     # MAVFTP first: its OpenFileRO of @PARAM/param.pck got the autopilot's NAK (FileNotFound)

@@ -165,9 +165,11 @@ fn sensors_present() -> MavSysStatusSensor {
 
 /// `SYS_STATUS` health bits of a snapshot: the motor-outputs bit drops while the fault
 /// detector flags a motor; sensor bits drop while the plant's state is stale; the prearm bit
-/// is healthy when arming would be accepted.
+/// is healthy when arming would be accepted. The geofence, which does not exist, is reported
+/// not present and healthy (as ArduPilot does for what it lacks): a clear bit reads as a
+/// breach to MAVProxy's fence module ("fence breach" on every connect).
 pub fn sys_status_health(s: &Snapshot) -> MavSysStatusSensor {
-    let mut health = sensors_present();
+    let mut health = sensors_present() | MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
     if !s.motors_healthy() {
         health.remove(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS);
     }
@@ -454,6 +456,9 @@ mod tests {
         assert!(sys_status_health(&s).contains(motor));
         s.motor_fault[1] = true;
         assert!(!sys_status_health(&s).contains(motor));
+        // No geofence: not present, not enabled, healthy (whatever else fails).
+        let fence = MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
+        assert!(sys_status_health(&s).contains(fence) && !sensors_present().contains(fence));
     }
 
     #[test]
