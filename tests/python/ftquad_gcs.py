@@ -93,6 +93,7 @@ class Vehicle:
         self._history: deque[Seen] = deque(maxlen=history)
         self._count = 0
         self._statustexts: list[Seen] = []
+        self._chunks: dict[int, list[str]] = {}  # long STATUSTEXTs being joined, by id
         self._df = [math.nan] * 4
         self._stop = threading.Event()
         self._setpoint_stop: Optional[threading.Event] = None
@@ -140,6 +141,8 @@ class Vehicle:
             t = msg.get_type()
             if t == "BAD_DATA":
                 continue
+            if t == "STATUSTEXT":
+                self._join_chunks(msg)
             seen = Seen(time.monotonic(), msg)
             with self._lock:
                 self._latest[t] = seen
@@ -152,6 +155,18 @@ class Vehicle:
                     if name in ("DF1", "DF2", "DF3", "DF4"):
                         self._df[int(name[2]) - 1] = msg.value
                 self._lock.notify_all()
+
+    def _join_chunks(self, msg) -> None:
+        """MAVLink 2 long STATUSTEXT: chunks share a non-zero ``id``; the last is shorter than 50
+        bytes. The last chunk's ``text`` is replaced by the whole text (as QGroundControl shows
+        it); the earlier chunks stay as they came."""
+        msg_id = getattr(msg, "id", 0)
+        if not msg_id:
+            return
+        chunk = text_of(msg.text)
+        self._chunks.setdefault(msg_id, []).append(chunk)
+        if len(chunk.encode()) < 50:
+            msg.text = "".join(self._chunks.pop(msg_id))
 
     def _beat(self) -> None:
         # A ground station announces itself at 1 Hz (so a udpin link learns our address).

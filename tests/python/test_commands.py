@@ -125,6 +125,19 @@ def test_mission_protocol_empty_lists_and_refused_upload(vehicle):
     assert v.wait("MISSION_ACK", 3, since=m).type == mavlink.MAV_MISSION_ACCEPTED
 
 
+def test_a_refusal_longer_than_one_statustext_arrives_whole(vehicle):
+    """STATUSTEXT holds 50 bytes; a longer text goes as MAVLink 2 chunks sharing an id (as
+    QGroundControl reassembles them). This 53-byte refusal used to arrive cut at "...is not fin"."""
+    v = vehicle
+    m = v.mark()
+    v.send("set_attitude_target_send", 0, 1, 1, 0, [math.nan, 0, 0, 0], 0, 0, 0, 0.5)
+    text = v.wait_statustext("is not finite", since=m)
+    assert text == "SET_ATTITUDE_TARGET refused: q[0] = NaN is not finite"
+    chunks = v.since(m, "STATUSTEXT")
+    assert len({c.id for c in chunks}) == 1 and chunks[0].id != 0
+    assert [c.chunk_seq for c in chunks] == [0, 1]
+
+
 def params_file(values: dict) -> str:
     """A parameter file as the autopilot writes it (fcs::params::ParamStore::to_text)."""
     body = "# ftquad parameters v1\n" + "".join(f"{k} {v}\n" for k, v in values.items())

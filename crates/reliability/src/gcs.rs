@@ -275,15 +275,28 @@ impl GroundStation {
         None
     }
 
-    /// The texts of every `STATUSTEXT` received so far, with arrival times.
+    /// The texts of every `STATUSTEXT` received so far, with arrival times; a long text sent as
+    /// MAVLink 2 chunks (same non-zero `id`, the last shorter than 50 bytes) is one entry, at
+    /// the time of its last chunk.
     pub fn status_texts(&self) -> Vec<(Instant, String)> {
-        self.received
-            .iter()
-            .filter_map(|r| match &r.message {
-                MavMessage::STATUSTEXT(s) => Some((r.at, status_text(s))),
-                _ => None,
-            })
-            .collect()
+        let mut whole = Vec::new();
+        let mut parts: std::collections::HashMap<u16, String> = std::collections::HashMap::new();
+        for r in &self.received {
+            let MavMessage::STATUSTEXT(s) = &r.message else {
+                continue;
+            };
+            let chunk = status_text(s);
+            if s.id == 0 {
+                whole.push((r.at, chunk));
+                continue;
+            }
+            let text = parts.entry(s.id).or_default();
+            text.push_str(&chunk);
+            if chunk.len() < 50 {
+                whole.push((r.at, parts.remove(&s.id).unwrap_or_default()));
+            }
+        }
+        whole
     }
 
     /// Arrival times of every `HEARTBEAT` received so far.

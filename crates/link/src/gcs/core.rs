@@ -599,10 +599,9 @@ impl GcsCore {
                 if let CommandError::Denied(why) = &e {
                     // Say why a well-formed command was refused; unsupported ones need no text.
                     let text = format!("{}: {why}", command_short_name(a.command));
-                    out.push(Output::Send(
-                        to,
-                        encode::statustext(Severity::Warning, &text),
-                    ));
+                    for m in encode::statustexts(Severity::Warning, &text) {
+                        out.push(Output::Send(to, m));
+                    }
                 }
                 Disposition::Refused
             }
@@ -805,16 +804,14 @@ impl GcsCore {
                 if let Some(m) = self.param_value(index) {
                     out.push(Output::Send(Dest::Link(origin.link), m));
                 }
-                out.push(Output::Send(
-                    Dest::Peer {
-                        link: origin.link,
-                        peer: origin.peer,
-                    },
-                    encode::statustext(
-                        Severity::Warning,
-                        &format!("{name}={value} refused: {why}"),
-                    ),
-                ));
+                let to = Dest::Peer {
+                    link: origin.link,
+                    peer: origin.peer,
+                };
+                let text = format!("{name}={value} refused: {why}");
+                for m in encode::statustexts(Severity::Warning, &text) {
+                    out.push(Output::Send(to, m));
+                }
                 Disposition::Refused
             }
         }
@@ -853,10 +850,9 @@ impl GcsCore {
             } else {
                 text.to_owned()
             };
-            out.push(Output::Send(
-                Dest::All,
-                encode::statustext(Severity::Warning, &text),
-            ));
+            for m in encode::statustexts(Severity::Warning, &text) {
+                out.push(Output::Send(Dest::All, m));
+            }
             self.last_refusal_text_us[k] = Some(now);
             self.refusals_since_text[k] = 0;
         }

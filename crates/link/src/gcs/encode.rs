@@ -91,15 +91,57 @@ pub fn mav_severity(s: Severity) -> MavSeverity {
     }
 }
 
-/// `STATUSTEXT` (text truncated to 50 bytes at a character boundary).
+/// `STATUSTEXT` of a text of at most 50 bytes (longer ones are truncated at a character
+/// boundary; [`statustexts`] sends them whole).
 pub fn statustext(severity: Severity, text: &str) -> MavMessage {
+    statustext_chunk(severity, text, 0, 0)
+}
+
+fn statustext_chunk(severity: Severity, text: &str, id: u16, chunk_seq: u8) -> MavMessage {
     let t = fcs::text::Text::from_str_truncated(text);
     MavMessage::STATUSTEXT(STATUSTEXT_DATA {
         severity: mav_severity(severity),
         text: (*t.as_bytes_padded()).into(),
-        id: 0,
-        chunk_seq: 0,
+        id,
+        chunk_seq,
     })
+}
+
+/// Chunk ids of long texts: unique per process (wrapping, never 0, which means "one chunk").
+static NEXT_CHUNK_ID: std::sync::atomic::AtomicU16 = std::sync::atomic::AtomicU16::new(1);
+
+/// `STATUSTEXT`s of a text of any length, as MAVLink 2 chunks: a text of at most 50 bytes is
+/// one message with `id` 0, exactly as [`statustext`]; a longer one is cut at character
+/// boundaries into chunks of at most 50 bytes sharing a fresh non-zero `id`, numbered by
+/// `chunk_seq`, and ends with a chunk shorter than 50 bytes (NUL-padded), adding an empty one
+/// when the text fills its last chunk, so that ground stations that reassemble (QGroundControl)
+/// show it whole. At most 256 chunks (12.8 kB); the rest is dropped.
+pub fn statustexts(severity: Severity, text: &str) -> Vec<MavMessage> {
+    const CHUNK: usize = fcs::text::TEXT_CAPACITY;
+    if text.len() <= CHUNK {
+        return vec![statustext(severity, text)];
+    }
+    let id = loop {
+        let id = NEXT_CHUNK_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        if id != 0 {
+            break id;
+        }
+    };
+    let mut out = Vec::new();
+    let mut rest = text;
+    while out.len() < 256 {
+        let mut cut = rest.len().min(CHUNK);
+        while !rest.is_char_boundary(cut) {
+            cut -= 1;
+        }
+        let (chunk, tail) = rest.split_at(cut);
+        out.push(statustext_chunk(severity, chunk, id, out.len() as u8));
+        rest = tail;
+        if chunk.len() < CHUNK {
+            break; // NUL-padded: the last chunk
+        }
+    }
+    out
 }
 
 /// `NAMED_VALUE_FLOAT` `name` = `value` at `time_boot_ms` (autopilot clock).
@@ -398,6 +440,54 @@ pub fn autopilot_version() -> MavMessage {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn chunks(ms: &[MavMessage]) -> Vec<(u16, u8, String)> {
+        ms.iter()
+            .map(|m| match m {
+                MavMessage::STATUSTEXT(t) => (
+                    t.id,
+                    t.chunk_seq,
+                    String::from_utf8(t.text.iter().copied().take_while(|b| *b != 0).collect())
+                        .unwrap(),
+                ),
+                _ => panic!("{m:?}"),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn long_status_texts_go_as_mavlink_chunks_and_short_ones_as_before() {
+        let short = "motor 2: thrust loss 30 % (2.1 N)";
+        assert_eq!(
+            statustexts(Severity::Warning, short),
+            [statustext(Severity::Warning, short)]
+        );
+        assert_eq!(chunks(&statustexts(Severity::Warning, short))[0].0, 0);
+
+        // 53 bytes: two chunks, one id, the second short (so it ends the text).
+        let long = "SET_ATTITUDE_TARGET refused: q[0] = NaN is not finite";
+        let c = chunks(&statustexts(Severity::Warning, long));
+        assert_eq!(c.len(), 2);
+        assert!(c[0].0 != 0 && c[0].0 == c[1].0);
+        assert_eq!((c[0].1, c[1].1), (0, 1));
+        assert_eq!(c[0].2.len(), 50);
+        assert_eq!(format!("{}{}", c[0].2, c[1].2), long);
+        // The next long text gets another id.
+        let again = chunks(&statustexts(Severity::Warning, long));
+        assert_ne!(again[0].0, c[0].0);
+
+        // Exactly 100 bytes: two full chunks and an empty one that ends it.
+        let hundred = "x".repeat(100);
+        let c = chunks(&statustexts(Severity::Info, &hundred));
+        assert_eq!(c.iter().map(|x| x.2.len()).collect::<Vec<_>>(), [50, 50, 0]);
+        assert_eq!(c.iter().map(|x| x.1).collect::<Vec<_>>(), [0, 1, 2]);
+
+        // Multi-byte characters are never split.
+        let wide = "é".repeat(40); // 80 bytes
+        let c = chunks(&statustexts(Severity::Info, &wide));
+        assert_eq!(c.iter().map(|x| x.2.as_str()).collect::<String>(), wide);
+        assert!(c.iter().all(|x| x.2.len() <= 50));
+    }
 
     #[test]
     fn global_position_converts_units_and_heading() {

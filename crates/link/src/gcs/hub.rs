@@ -629,10 +629,10 @@ impl HubTask {
                         {
                             self.counters.persist_errors.fetch_add(1, Ordering::Relaxed);
                             let msg = format!("params not saved: {e}");
-                            self.send(
-                                Dest::All,
-                                &super::encode::statustext(super::types::Severity::Error, &msg),
-                            );
+                            let severity = super::types::Severity::Error;
+                            for m in super::encode::statustexts(severity, &msg) {
+                                self.send(Dest::All, &m);
+                            }
                         }
                     }
                 }

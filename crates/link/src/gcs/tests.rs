@@ -62,15 +62,35 @@ fn acks(out: &[Output]) -> Vec<(MavCmd, MavResult)> {
         .collect()
 }
 
+/// The STATUSTEXTs in `out`, long ones reassembled from their MAVLink 2 chunks (same non-zero
+/// `id`, the last one shorter than 50 bytes) as a ground station does.
 fn texts(out: &[Output]) -> Vec<String> {
-    out.iter()
-        .filter_map(|o| match o {
-            Output::Send(_, MavMessage::STATUSTEXT(t)) => {
-                Some(t.text.to_str().unwrap_or("").to_owned())
-            }
-            _ => None,
-        })
-        .collect()
+    let mut whole = Vec::new();
+    let mut partial: Option<(u16, String)> = None;
+    for o in out {
+        let Output::Send(_, MavMessage::STATUSTEXT(t)) = o else {
+            continue;
+        };
+        let bytes: Vec<u8> = t.text.iter().copied().take_while(|b| *b != 0).collect();
+        let chunk = String::from_utf8(bytes).unwrap_or_default();
+        if t.id == 0 {
+            whole.push(chunk);
+            continue;
+        }
+        let (id, mut text) = partial.take().unwrap_or((t.id, String::new()));
+        assert_eq!(id, t.id, "chunks of two texts interleaved");
+        text.push_str(&chunk);
+        if chunk.len() < 50 {
+            whole.push(text);
+        } else {
+            partial = Some((id, text));
+        }
+    }
+    assert!(
+        partial.is_none(),
+        "a chunked text was not finished: {partial:?}"
+    );
+    whole
 }
 
 fn requests(out: &[Output]) -> Vec<Request> {
@@ -688,10 +708,10 @@ fn attitude_setpoints_become_euler_references_and_non_finite_ones_are_refused_wi
     let (d, out) = run(&mut c, bad.clone());
     assert_eq!(d, Disposition::Refused);
     assert!(requests(&out).is_empty());
-    assert!(
-        texts(&out)[0].starts_with("SET_ATTITUDE_TARGET refused"),
-        "{:?}",
-        texts(&out)
+    // 53 bytes: sent as two MAVLink 2 chunks, whole once joined (it used to end "…is not fin").
+    assert_eq!(
+        texts(&out),
+        ["SET_ATTITUDE_TARGET refused: q[0] = NaN is not finite"]
     );
     // A flood of bad setpoints is not a flood of texts: the next within 1 s is silent.
     let (_, out) = run(&mut c, bad);
