@@ -564,6 +564,31 @@ fn clamp_rate(rate: f64, lim: &AxisLimits) -> (f64, bool) {
     (c, c != rate)
 }
 
+/// A rate setpoint for one axis (`slot` holds the rate being followed): the rate clamped to
+/// the envelope; a zero rate stops the axis where it can without reversing (its stop
+/// position passed through `bound`), once, and keeps it there when repeated.
+fn follow_rate(
+    slot: &mut Option<f64>,
+    axis: &mut Axis,
+    lim: &AxisLimits,
+    rate: f64,
+    bound: impl Fn(f64) -> f64,
+) -> Clamped {
+    let (c, clamped) = clamp_rate(rate, lim);
+    if c.abs() < RATE_ZERO {
+        if slot.is_none_or(|r| r != 0.0) {
+            axis.target = bound(axis.stop_position(lim));
+        }
+        *slot = Some(0.0);
+    } else {
+        *slot = Some(c);
+    }
+    Clamped {
+        rate: clamped,
+        ..Clamped::default()
+    }
+}
+
 /// The limits of an axis following `rate`: the velocity limit in the direction of motion is
 /// |rate| (no more than the envelope's).
 fn rate_limits(rate: f64, lim: &AxisLimits) -> AxisLimits {
@@ -684,19 +709,13 @@ impl Shaper {
         if !rate_rad_s.is_finite() {
             return Err(SetpointError::NonFinite("yaw rate"));
         }
-        let (c, clamped) = clamp_rate(rate_rad_s, &lim.axes[2]);
-        if c.abs() < RATE_ZERO {
-            if self.yaw_rate.is_none_or(|r| r != 0.0) {
-                self.axes[2].target = self.axes[2].stop_position(&lim.axes[2]);
-            }
-            self.yaw_rate = Some(0.0);
-        } else {
-            self.yaw_rate = Some(c);
-        }
-        Ok(Clamped {
-            rate: clamped,
-            ..Clamped::default()
-        })
+        Ok(follow_rate(
+            &mut self.yaw_rate,
+            &mut self.axes[2],
+            &lim.axes[2],
+            rate_rad_s,
+            |y| y,
+        ))
     }
 
     /// The yaw rate being followed \[rad/s\], if any (after clamping; 0 while stopping).
@@ -717,20 +736,13 @@ impl Shaper {
         if !rate_m_s.is_finite() {
             return Err(SetpointError::NonFinite("climb rate"));
         }
-        let (c, clamped) = clamp_rate(rate_m_s, &lim.axes[3]);
-        if c.abs() < RATE_ZERO {
-            if self.climb_rate.is_none_or(|r| r != 0.0) {
-                let h = self.axes[3].stop_position(&lim.axes[3]);
-                self.axes[3].target = h.clamp(lim.alt_min_m, lim.alt_max_m.max(lim.alt_min_m));
-            }
-            self.climb_rate = Some(0.0);
-        } else {
-            self.climb_rate = Some(c);
-        }
-        Ok(Clamped {
-            rate: clamped,
-            ..Clamped::default()
-        })
+        Ok(follow_rate(
+            &mut self.climb_rate,
+            &mut self.axes[3],
+            &lim.axes[3],
+            rate_m_s,
+            |h| h.clamp(lim.alt_min_m, lim.alt_max_m.max(lim.alt_min_m)),
+        ))
     }
 
     /// The climb rate being followed \[m/s\], if any (after clamping; 0 while stopping).
