@@ -39,10 +39,12 @@ pub struct Model {
     vehicle: Vehicle,
     b: Mat4,
     b_inv: Mat4,
-    /// The constant parts of `f` and `G`, derived once so that a step divides only by
-    /// `cos φ cos θ`: ((Iy − Iz)/Ix, (Iz − Ix)/Iy, (Ix − Iy)/Iz), (l/Ix, l/Iy, 1/Iz), 1/m.
+    /// The constant parts of `f`, `G` and `G⁻¹`, derived once so that a step divides only by
+    /// `cos φ cos θ`: ((Iy − Iz)/Ix, (Iz − Ix)/Iy, (Ix − Iy)/Iz), (l/Ix, l/Iy, 1/Iz),
+    /// (Ix/l, Iy/l, Iz), 1/m.
     gyro: [f64; 3],
     g_const: [f64; 3],
+    g_inv_const: [f64; 3],
     inv_mass: f64,
 }
 
@@ -77,6 +79,7 @@ impl Model {
             b_inv,
             gyro: [(iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz],
             g_const: [l / ix, l / iy, 1.0 / iz],
+            g_inv_const: [ix / l, iy / l, iz],
             inv_mass: 1.0 / vehicle.mass_kg,
         })
     }
@@ -137,12 +140,12 @@ impl Model {
 
     /// [`Model::g_inv_diag`] given `cos φ cos θ` (clamped here).
     pub fn g_inv_diag_from_cosines(&self, cos_phi_cos_theta: f64) -> Vec4 {
-        let v = &self.vehicle;
+        let [gx, gy, gz] = self.g_inv_const;
         Vec4::new(
-            v.inertia_kg_m2[0] / v.arm_m,
-            v.inertia_kg_m2[1] / v.arm_m,
-            v.inertia_kg_m2[2],
-            v.mass_kg / cos_phi_cos_theta.max(MIN_TILT_COSINE),
+            gx,
+            gy,
+            gz,
+            self.vehicle.mass_kg / cos_phi_cos_theta.max(MIN_TILT_COSINE),
         )
     }
 
