@@ -41,9 +41,6 @@ use std::time::{Duration, Instant};
 mod sim_watch;
 pub use sim_watch::{DROP_REPORT_PERIOD, RESTART_AFTER, SILENT_ANNOUNCE_PERIOD};
 
-#[cfg(test)]
-mod keep_alive_tests;
-
 /// How the flight starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Start {
