@@ -1,56 +1,25 @@
 //! The `sil` binary as a user meets it: exit codes, what it prints, what it refuses.
 
+mod cli_support;
 mod hover;
 
+use cli_support::{impossible, sil, text};
+
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn sil(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sil"))
-        .args(args)
-        .current_dir(cwd)
-        .env("RUST_LOG", "warn")
-        .output()
-        .expect("sil runs")
-}
-
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
-}
-
-/// A 3 s hover with one fault at 1 s, and a criterion no run can meet.
-fn impossible() -> String {
-    hover::hover_toml(
-        "impossible",
-        500.0,
-        3.0,
-        1.0,
-        r#"
-[[fault]]
-motor = 2
-kind = "offset"
-start_s = 1.0
-ramp_s = 0.5
-bias_n = 1.0
-
-[[criteria]]
-controller = "dobc"
-metric = "tracking.post_fault.h_m.rms"
-min = 1000.0
-
+/// A second criterion, on backstepping, that every run meets.
+const BACKSTEPPING_PASSES: &str = r#"
 [[criteria]]
 controller = "backstepping"
 metric = "saturated_steps"
 max = 0
-"#,
-    )
-}
+"#;
 
 #[test]
 fn failing_criteria_exit_2_and_name_metric_bound_and_value() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("impossible.toml");
-    std::fs::write(&file, impossible()).unwrap();
+    std::fs::write(&file, impossible(BACKSTEPPING_PASSES)).unwrap();
     let out = dir.path().join("report");
     let o = sil(
         &[
@@ -60,6 +29,7 @@ fn failing_criteria_exit_2_and_name_metric_bound_and_value() {
             out.to_str().unwrap(),
         ],
         dir.path(),
+        None,
     );
     let stdout = text(&o.stdout);
     assert_eq!(
@@ -99,7 +69,8 @@ fn a_broken_scenario_is_refused_with_file_and_key_without_panicking() {
     let file = dir.path().join("broken.toml");
     std::fs::write(
         &file,
-        impossible().replace("k1 = [2.0, 2.0, 0.1, 2.0]", "k1 = [2.0, 2.0, 0.1]"),
+        impossible(BACKSTEPPING_PASSES)
+            .replace("k1 = [2.0, 2.0, 0.1, 2.0]", "k1 = [2.0, 2.0, 0.1]"),
     )
     .unwrap();
     let o = sil(
@@ -110,6 +81,7 @@ fn a_broken_scenario_is_refused_with_file_and_key_without_panicking() {
             dir.path().join("r").to_str().unwrap(),
         ],
         dir.path(),
+        None,
     );
     let stderr = text(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "stderr:\n{stderr}");
@@ -123,7 +95,11 @@ fn a_broken_scenario_is_refused_with_file_and_key_without_panicking() {
         "nothing written for a refused scenario"
     );
 
-    let o = sil(&["batch", "no-such-file.toml", "--out", "r"], dir.path());
+    let o = sil(
+        &["batch", "no-such-file.toml", "--out", "r"],
+        dir.path(),
+        None,
+    );
     let stderr = text(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{stderr}");
     assert!(
@@ -135,7 +111,7 @@ fn a_broken_scenario_is_refused_with_file_and_key_without_panicking() {
 #[test]
 fn sil_without_arguments_runs_the_paper_scenario_into_out_paper() {
     let dir = tempfile::tempdir().unwrap();
-    let o = sil(&[], dir.path());
+    let o = sil(&[], dir.path(), None);
     let stdout = text(&o.stdout);
     assert_eq!(
         o.status.code(),
@@ -166,7 +142,7 @@ fn sil_without_arguments_runs_the_paper_scenario_into_out_paper() {
 
 #[test]
 fn help_says_what_no_arguments_do() {
-    let o = sil(&["--help"], Path::new("."));
+    let o = sil(&["--help"], Path::new("."), None);
     let stdout = text(&o.stdout);
     assert!(o.status.success());
     assert!(

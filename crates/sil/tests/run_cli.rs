@@ -2,51 +2,16 @@
 //! printed when they do not, 1 with a clear message when the processes cannot be found; the
 //! per-process logs are in DIR/<law>/.
 
+mod cli_support;
 mod hover;
 mod run_support;
 
-use std::path::Path;
-use std::process::{Command, Output};
-
-fn sil(args: &[&str], cwd: &Path, bin_dir: Option<&str>) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_sil"));
-    c.args(args).current_dir(cwd).env("RUST_LOG", "warn");
-    if let Some(d) = bin_dir {
-        c.env(sil::run::BIN_DIR_ENV, d);
-    }
-    c.output().expect("sil runs")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-/// 3 s at 500 Hz with a fault at 1 s, and a criterion no run can meet.
-fn impossible() -> String {
-    hover::hover_toml(
-        "impossible",
-        500.0,
-        3.0,
-        1.0,
-        r#"
-[[fault]]
-motor = 2
-kind = "offset"
-start_s = 1.0
-ramp_s = 0.5
-bias_n = 1.0
-[[criteria]]
-controller = "dobc"
-metric = "tracking.post_fault.h_m.rms"
-min = 1000.0
-"#,
-    )
-}
+use cli_support::{impossible, sil, text};
 
 #[test]
 fn sil_run_exits_2_and_names_the_failed_criterion_and_leaves_both_logs() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("impossible.toml"), impossible()).unwrap();
+    std::fs::write(dir.path().join("impossible.toml"), impossible("")).unwrap();
     let o = sil(&["run", "impossible.toml", "--out", "r"], dir.path(), None);
     let stdout = text(&o.stdout);
     assert_eq!(
