@@ -455,17 +455,7 @@ fn offboard_loss_action_land_and_non_finite_setpoints_refused() {
 #[test]
 fn gcs_loss_triggers_the_configured_action_after_com_dl_loss_t() {
     let mut sim = Sim::paper_hover(0.0, FaultSchedule::default());
-    sim.fc
-        .command(
-            Command::Takeoff {
-                alt_above_home_m: Some(2.0),
-            },
-            0.0,
-            &sim.state(),
-            true,
-            &sim.params,
-        )
-        .unwrap();
+    sim.take_off(2.0);
     sim.run_for(5.0);
     assert_eq!(
         (sim.fc.mode(), sim.fc.landed()),
@@ -490,17 +480,7 @@ fn gcs_loss_triggers_the_configured_action_after_com_dl_loss_t() {
 #[test]
 fn tilt_and_altitude_envelopes_trigger_recovery_or_landing() {
     let mut sim = Sim::paper_hover(0.0, FaultSchedule::default());
-    sim.fc
-        .command(
-            Command::Takeoff {
-                alt_above_home_m: Some(2.0),
-            },
-            0.0,
-            &sim.state(),
-            true,
-            &sim.params,
-        )
-        .unwrap();
+    sim.take_off(2.0);
     sim.run_for(5.0);
     // A measured tilt beyond FS_TILT_MAX (60°), e.g. a gust: recover (hold level).
     sim.fc
@@ -613,17 +593,7 @@ fn mission_started_armed_passes_the_trajectory_through_exactly() {
 #[test]
 fn mission_entered_in_flight_blends_in_continuously() {
     let mut sim = Sim::paper_hover(0.0, FaultSchedule::default());
-    sim.fc
-        .command(
-            Command::Takeoff {
-                alt_above_home_m: Some(2.0),
-            },
-            0.0,
-            &sim.state(),
-            true,
-            &sim.params,
-        )
-        .unwrap();
+    sim.take_off(2.0);
     let traj: &dyn Fn(f64) -> Reference = &paper_reference;
     for _ in 0..6000 {
         sim.step_with(sim.state(), Some(traj));

@@ -189,6 +189,22 @@ impl Sim {
         out
     }
 
+    /// Takes off to `alt_m` above home now (the command must be accepted).
+    pub fn take_off(&mut self, alt_m: f64) {
+        let state = self.state();
+        self.fc
+            .command(
+                fcs::modes::Command::Takeoff {
+                    alt_above_home_m: Some(alt_m),
+                },
+                self.time_s(),
+                &state,
+                true,
+                &self.params,
+            )
+            .unwrap();
+    }
+
     pub fn has_notice(&self, text: &str) -> bool {
         self.notices.iter().any(|n| n.text.as_str().contains(text))
     }
