@@ -11,6 +11,8 @@
 //! | [`detector`] | per-motor fault detection and isolation on the observer's ΔF̂ (eq. 13) |
 //! | [`modes`] | flight modes (PX4 custom-mode encoding), arming, takeoff/land, failsafes |
 //! | [`text`] | fixed-capacity status texts (`STATUSTEXT`) |
+//! | [`position`] | the outer position loop: NE position error → φd, θd with exact ξ̇1d, ξ̈1d (command-filtered, tilt-limited) |
+//! | [`waypoints`] | straight legs with a C⁴ speed profile, and waypoint sequencing (acceptance radius, hold) |
 //!
 //! One control step of the autopilot, in order:
 //!
@@ -22,5 +24,7 @@
 pub mod detector;
 pub mod modes;
 pub mod params;
+pub mod position;
 pub mod shaper;
 pub mod text;
+pub mod waypoints;

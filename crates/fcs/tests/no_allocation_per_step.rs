@@ -107,3 +107,34 @@ fn mode_machine_shaper_and_detector_steps_do_not_allocate() {
     // The run exercised what it claims: offboard was entered, the detector flagged motor 2.
     assert!(!det.healthy());
 }
+
+#[test]
+fn position_loop_and_waypoint_follower_steps_do_not_allocate() {
+    use fcs::position::{HorizontalState, OtherAxes, PositionConfig, PositionLoop};
+    use fcs::waypoints::{Waypoint, WaypointFollower};
+    let wp = |n: f64, e: f64| Waypoint {
+        pos_ne_m: [n, e],
+        acceptance_radius_m: 0.5,
+        hold_s: 0.5,
+        speed_m_s: 5.0,
+    };
+    let mut follower =
+        WaypointFollower::new(vec![wp(20.0, 0.0), wp(20.0, 20.0)], [0.0, 0.0], 0.0, 3.0);
+    let mut pl = PositionLoop::new(PositionConfig::default(), 1e-3).unwrap();
+    let n = allocations_in(|| {
+        let mut reached = 0;
+        for k in 0..30_000u32 {
+            let t = f64::from(k) * 1e-3;
+            // A vehicle that sits on the reference: every waypoint is reached on the way.
+            let r = follower.step(t, [20.0, if t > 10.0 { 20.0 } else { 0.0 }]);
+            reached += usize::from(r.reached.is_some());
+            let s = HorizontalState {
+                pos_ne_m: r.reference.pos_ne_m,
+                vel_ne_m_s: r.reference.vel_ne_m_s,
+            };
+            std::hint::black_box(pl.step(&r.reference, &s, &OtherAxes::default()));
+        }
+        assert_eq!(reached, 2);
+    });
+    assert_eq!(n, 0, "{n} allocations in 30 000 position steps");
+}
