@@ -20,7 +20,9 @@ mod trajectory;
 mod validate;
 
 pub use error::{Location, Problem, ScenarioError};
-pub use trajectory::{Harmonic, SmoothStep, Term, Trajectory};
+pub use trajectory::{
+    Harmonic, HorizontalTrajectory, Jet4, SmoothStep, Term, Trajectory, sum_jet4,
+};
 
 use dobc::{Gains, Law, Model, State, Vehicle};
 use plant::sensors::SensorNoise;
@@ -88,6 +90,39 @@ pub const METRIC_PATHS: &[&str] = &[
     "force_n.max.3",
     "saturated_steps",
 ];
+
+/// How the vehicle is flown horizontally.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum Horizontal {
+    /// φd, θd are `reference.phi_rad`, `reference.theta_rad` (the paper's way): the vehicle
+    /// goes wherever its tilt takes it.
+    #[default]
+    Attitude,
+    /// The position loop follows `reference.x_m`, `reference.y_m` (NED north, east).
+    Position(HorizontalTrajectory),
+    /// The position loop flies `[[waypoint]]`s, one straight leg each, from the start point.
+    Waypoints(Vec<fcs::waypoints::Waypoint>),
+}
+
+impl Horizontal {
+    /// True when the position loop sets φd, θd.
+    pub fn uses_position_loop(&self) -> bool {
+        !matches!(self, Horizontal::Attitude)
+    }
+}
+
+/// The outer position loop's settings (`[position]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PositionControl {
+    /// Gains and limits, with g from the vehicle.
+    pub config: fcs::position::PositionConfig,
+    /// Acceleration limit of the waypoint legs' speed profile [m/s²]
+    /// (`position.leg_accel_max_m_s2`).
+    pub leg_accel_max_m_s2: f64,
+}
+
+/// Default `position.leg_accel_max_m_s2` [m/s²].
+pub const DEFAULT_LEG_ACCEL_MAX_M_S2: f64 = 2.0;
 
 /// Which plant simulates the vehicle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -199,6 +234,11 @@ pub struct Scenario {
     pub initial: State,
     /// ξ1d(t) (`[reference.*]`).
     pub reference: Trajectory,
+    /// How φd, θd are made: attitude references, or the position loop on `reference.x_m` /
+    /// `reference.y_m` or `[[waypoint]]`s.
+    pub horizontal: Horizontal,
+    /// The position loop's settings (`[position]`; defaults when absent).
+    pub position: PositionControl,
     /// ΔF(t) (`[[fault]]`), motors 0-based inside.
     pub faults: FaultSchedule,
     /// Sensor and state-estimate noise (`[noise]`).
@@ -258,6 +298,11 @@ impl Scenario {
                 ))
             }
         }
+    }
+
+    /// The horizontal start point of the rigid body (north, east) [m]: the NED origin.
+    pub fn start_ne_m(&self) -> [f64; 2] {
+        [0.0, 0.0]
     }
 
     /// The first fault onset [s]: the end of the `pre_fault` window of a report. `None`

@@ -17,6 +17,8 @@ pub(crate) struct RawScenario {
     pub sim: Option<RawSim>,
     pub initial: Option<RawInitial>,
     pub reference: Option<RawReference>,
+    pub waypoint: Option<Vec<RawWaypoint>>,
+    pub position: Option<RawPosition>,
     pub fault: Option<Vec<RawFault>>,
     pub noise: Option<RawNoise>,
     pub criteria: Option<Vec<RawCriterion>>,
@@ -120,10 +122,34 @@ pub(crate) struct RawInitial {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawReference {
-    pub phi_rad: RawAxis,
-    pub theta_rad: RawAxis,
+    pub phi_rad: Option<RawAxis>,
+    pub theta_rad: Option<RawAxis>,
     pub psi_rad: RawAxis,
     pub h_m: RawAxis,
+    pub x_m: Option<RawAxis>,
+    pub y_m: Option<RawAxis>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawWaypoint {
+    pub north_m: f64,
+    pub east_m: f64,
+    pub acceptance_radius_m: f64,
+    pub hold_s: Option<f64>,
+    pub speed_m_s: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawPosition {
+    pub k_pos_1_s: Option<f64>,
+    pub k_vel_1_s: Option<f64>,
+    pub filter_omega_rad_s: Option<f64>,
+    pub vel_correction_max_m_s: Option<f64>,
+    pub accel_feedback_max_m_s2: Option<f64>,
+    pub tilt_max_rad: Option<f64>,
+    pub leg_accel_max_m_s2: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]

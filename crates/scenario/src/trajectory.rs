@@ -57,6 +57,22 @@ impl Harmonic {
         (s, w * c, -w * w * s)
     }
 
+    /// `sin(·)` and its first four derivatives at `t_s`.
+    pub fn sin_jet4(&self, t_s: f64) -> Jet4 {
+        let (s, c) = self.argument(t_s).sin_cos();
+        let w = self.omega_rad_s;
+        let (w2, w3) = (w * w, w * w * w);
+        [s, w * c, -w2 * s, -w3 * c, w2 * w2 * s]
+    }
+
+    /// `cos(·)` and its first four derivatives at `t_s`.
+    pub fn cos_jet4(&self, t_s: f64) -> Jet4 {
+        let (s, c) = self.argument(t_s).sin_cos();
+        let w = self.omega_rad_s;
+        let (w2, w3) = (w * w, w * w * w);
+        [c, -w * s, -w2 * c, w3 * s, w2 * w2 * c]
+    }
+
     /// `cos(·)` and its two derivatives at `t_s`.
     pub fn cos_jet(&self, t_s: f64) -> (f64, f64, f64) {
         let (s, c) = self.argument(t_s).sin_cos();
@@ -82,6 +98,45 @@ impl SmoothStep {
         let (s, ds, dds) = smoothstep5((t_s - self.start_s) * inv);
         (s, ds * inv, dds * inv * inv)
     }
+}
+
+impl SmoothStep {
+    /// The factor and its first four time derivatives at `t_s`. The quintic's third and fourth
+    /// derivatives (60 − 360x + 360x², −360 + 720x inside, 0 outside) step at both ends: a
+    /// smoothstep is C² only, which is why horizontal position terms refuse it.
+    pub fn jet4(&self, t_s: f64) -> Jet4 {
+        let inv = 1.0 / self.duration_s;
+        let x = (t_s - self.start_s) * inv;
+        let (s, ds, dds) = smoothstep5(x);
+        let (d3, d4) = if (0.0..1.0).contains(&x) {
+            (60.0 - 360.0 * x + 360.0 * x * x, -360.0 + 720.0 * x)
+        } else {
+            (0.0, 0.0)
+        };
+        let inv2 = inv * inv;
+        [s, ds * inv, dds * inv2, d3 * inv2 * inv, d4 * inv2 * inv2]
+    }
+}
+
+/// A value with its first four time derivatives.
+pub type Jet4 = [f64; 5];
+
+/// Leibniz rule to fourth order: (ab)⁽ⁿ⁾ = Σₖ C(n, k) a⁽ᵏ⁾ b⁽ⁿ⁻ᵏ⁾.
+fn mul4(a: Jet4, b: Jet4) -> Jet4 {
+    const C: [[f64; 5]; 5] = [
+        [1.0, 0.0, 0.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0, 0.0, 0.0],
+        [1.0, 2.0, 1.0, 0.0, 0.0],
+        [1.0, 3.0, 3.0, 1.0, 0.0],
+        [1.0, 4.0, 6.0, 4.0, 1.0],
+    ];
+    let mut out = [0.0; 5];
+    for (n, o) in out.iter_mut().enumerate() {
+        for k in 0..=n {
+            *o += C[n][k] * a[k] * b[n - k];
+        }
+    }
+    out
 }
 
 /// One term of an axis: `amp × [sin] × [cos] × [smoothstep]`, each factor optional.
@@ -129,6 +184,84 @@ impl Term {
     }
 }
 
+impl Term {
+    /// Value and first four time derivatives at `t_s`, by the Leibniz rule.
+    pub fn jet4(&self, t_s: f64) -> Jet4 {
+        let mut j: Jet4 = [self.amp, 0.0, 0.0, 0.0, 0.0];
+        if let Some(h) = &self.sin {
+            j = mul4(j, h.sin_jet4(t_s));
+        }
+        if let Some(h) = &self.cos {
+            j = mul4(j, h.cos_jet4(t_s));
+        }
+        if let Some(s) = &self.smoothstep {
+            j = mul4(j, s.jet4(t_s));
+        }
+        j
+    }
+}
+
+/// The sum of an axis' terms and its first four derivatives at `t_s`. Allocation-free.
+pub fn sum_jet4(terms: &[Term], t_s: f64) -> Jet4 {
+    let mut out = [0.0; 5];
+    for term in terms {
+        for (o, v) in out.iter_mut().zip(term.jet4(t_s)) {
+            *o += v;
+        }
+    }
+    out
+}
+
+/// A horizontal position reference (north, east) in NED, each axis a sum of [`Term`]s: the
+/// position loop's input, with derivatives up to the fourth (its tilt's second derivative
+/// needs the snap). [`crate::Scenario`] refuses smoothstep factors here (C² only).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct HorizontalTrajectory {
+    axes: [Vec<Term>; 2],
+}
+
+impl HorizontalTrajectory {
+    /// From the terms of the north (x) and east (y) axes.
+    pub fn new(axes: [Vec<Term>; 2]) -> Self {
+        Self { axes }
+    }
+
+    /// The terms of axis `axis` (0 = north, 1 = east).
+    ///
+    /// # Panics
+    /// If `axis > 1`.
+    pub fn terms(&self, axis: usize) -> &[Term] {
+        &self.axes[axis]
+    }
+
+    /// The reference at `t_s`. Allocation-free.
+    pub fn eval(&self, t_s: f64) -> fcs::position::HorizontalReference {
+        let [n, e] = [sum_jet4(&self.axes[0], t_s), sum_jet4(&self.axes[1], t_s)];
+        fcs::position::HorizontalReference {
+            pos_ne_m: [n[0], e[0]],
+            vel_ne_m_s: [n[1], e[1]],
+            acc_ne_m_s2: [n[2], e[2]],
+            jerk_ne_m_s3: [n[3], e[3]],
+            snap_ne_m_s4: [n[4], e[4]],
+        }
+    }
+
+    /// An upper bound on the horizontal acceleration's magnitude over all time,
+    /// Σ |amp| (Σ ω)² over the terms of both axes (a product of harmonics is one harmonic
+    /// per frequency sum; constants contribute nothing).
+    pub fn accel_bound_m_s2(&self) -> f64 {
+        self.axes
+            .iter()
+            .flatten()
+            .map(|t| {
+                let w = t.sin.map_or(0.0, |h| h.omega_rad_s.abs())
+                    + t.cos.map_or(0.0, |h| h.omega_rad_s.abs());
+                t.amp.abs() * w * w
+            })
+            .sum()
+    }
+}
+
 /// The four-axis reference ξ1d = (φd, θd, ψd, hd), each a sum of [`Term`]s.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Trajectory {
@@ -154,6 +287,12 @@ impl Trajectory {
     /// If `axis > 3`.
     pub fn terms(&self, axis: usize) -> &[Term] {
         &self.axes[axis]
+    }
+
+    /// Axis `axis` and its first four derivatives at `t_s` (for the altitude's ḧd, h⃛d, h⁗d
+    /// that the position loop's tilt map needs). Allocation-free.
+    pub fn jet4(&self, axis: usize, t_s: f64) -> Jet4 {
+        sum_jet4(&self.axes[axis], t_s)
     }
 
     /// ξ1d, ξ̇1d, ξ̈1d at `t_s`. Allocation-free.
@@ -219,6 +358,34 @@ mod tests {
             // Central differences: error O(h²) ≈ 1e-10 times the third derivative (< 10 here).
             assert!(((vp - vm) / (2.0 * h) - d).abs() < 1e-8, "t = {t}");
             assert!(((dp - dm) / (2.0 * h) - dd).abs() < 1e-8, "t = {t}");
+        }
+    }
+
+    #[test]
+    fn jet4_agrees_with_jet_and_with_finite_differences() {
+        let term = Term {
+            amp: 0.7,
+            sin: Some(Harmonic {
+                omega_rad_s: 1.3,
+                start_s: 0.4,
+                phase_rad: 0.2,
+            }),
+            cos: Some(Harmonic::new(0.6)),
+            smoothstep: Some(SmoothStep {
+                start_s: 0.5,
+                duration_s: 2.0,
+            }),
+        };
+        let h = 1e-4;
+        for &t in &[0.7, 1.2, 1.9, 2.4, 3.0] {
+            let j = term.jet4(t);
+            let (v, d, dd) = term.jet(t);
+            assert!((j[0] - v).abs() < 1e-15 && (j[1] - d).abs() < 1e-14);
+            assert!((j[2] - dd).abs() < 1e-13);
+            let (p, m) = (term.jet4(t + h), term.jet4(t - h));
+            // Central differences, O(h²) times the next derivative (< 100): < 1e-6.
+            assert!(((p[2] - m[2]) / (2.0 * h) - j[3]).abs() < 1e-6, "t = {t}");
+            assert!(((p[3] - m[3]) / (2.0 * h) - j[4]).abs() < 1e-6, "t = {t}");
         }
     }
 

@@ -3,10 +3,10 @@
 
 use crate::error::{Location, Problem, ScenarioError, span_of};
 use crate::raw::*;
-use crate::trajectory::{Harmonic, SmoothStep, Term, Trajectory};
+use crate::trajectory::{Harmonic, HorizontalTrajectory, SmoothStep, Term, Trajectory};
 use crate::{
-    Criterion, MAX_GAIN_DT, MAX_TILT_RAD, METRIC_PATHS, OutputMapping, PlantKind, RATE_HZ_RANGE,
-    Scenario,
+    Criterion, DEFAULT_LEG_ACCEL_MAX_M_S2, Horizontal, MAX_GAIN_DT, MAX_TILT_RAD, METRIC_PATHS,
+    OutputMapping, PlantKind, PositionControl, RATE_HZ_RANGE, Scenario,
 };
 use dobc::{Gains, Law, Model, State, Vec4, Vehicle, VehicleError};
 use plant::sensors::SensorNoise;
@@ -190,7 +190,16 @@ fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
     let (gains, rate_hz, dt_s) = controller(ctx, raw.controller)?;
     let (duration_s, steps) = sim(ctx, raw.sim, rate_hz)?;
     let initial = initial(ctx, raw.initial, &plant)?;
-    let reference = reference(ctx, raw.reference)?;
+    let (reference, horizontal_terms) = reference(ctx, raw.reference, raw.waypoint.is_some())?;
+    let (horizontal, position) = horizontal(
+        ctx,
+        horizontal_terms,
+        raw.waypoint,
+        raw.position,
+        &plant,
+        dt_s,
+        vehicle.gravity_m_s2,
+    )?;
     let faults = faults(ctx, raw.fault.unwrap_or_default(), duration_s)?;
     let (noise, seed) = noise(ctx, raw.noise)?;
     let criteria = criteria(ctx, raw.criteria.unwrap_or_default())?;
@@ -209,6 +218,8 @@ fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
         steps,
         initial,
         reference,
+        horizontal,
+        position,
         faults,
         noise,
         seed,
@@ -566,16 +577,60 @@ fn axis(ctx: &Ctx<'_>, name: &str, raw: &RawAxis) -> Result<Vec<Term>> {
     Ok(terms)
 }
 
-fn reference(ctx: &Ctx<'_>, raw: Option<RawReference>) -> Result<Trajectory> {
+/// The four-axis trajectory (φ and θ empty when x/y references are given), and the x/y terms.
+fn reference(
+    ctx: &Ctx<'_>,
+    raw: Option<RawReference>,
+    waypoints_given: bool,
+) -> Result<(Trajectory, Option<HorizontalTrajectory>)> {
     let r = raw.ok_or_else(|| {
         ctx.missing(
             "reference",
             "the [reference.phi_rad], .theta_rad, .psi_rad and .h_m tables are required",
         )
     })?;
+    let horizontal = match (&r.x_m, &r.y_m) {
+        (None, None) => None,
+        (Some(_), None) => {
+            return Err(ctx.missing(
+                "reference.y_m",
+                "[reference.x_m] is given: a horizontal position reference needs both x_m (north) and y_m (east)",
+            ));
+        }
+        (None, Some(_)) => {
+            return Err(ctx.missing(
+                "reference.x_m",
+                "[reference.y_m] is given: a horizontal position reference needs both x_m (north) and y_m (east)",
+            ));
+        }
+        (Some(x), Some(y)) => Some(HorizontalTrajectory::new([
+            position_axis(ctx, "x_m", x)?,
+            position_axis(ctx, "y_m", y)?,
+        ])),
+    };
+    let position_given = horizontal.is_some() || waypoints_given;
+    let tilt_axis = |name: &str, a: &Option<RawAxis>| -> Result<Vec<Term>> {
+        match (a, position_given) {
+            (Some(a), false) => axis(ctx, name, a),
+            (None, false) => Err(ctx.missing(
+                &format!("reference.{name}"),
+                format!(
+                    "[reference.{name}] is required (or give [reference.x_m] and [reference.y_m] \
+                     or [[waypoint]]s, and the position loop makes φd, θd)"
+                ),
+            )),
+            (Some(_), true) => Err(ctx.err(
+                &format!("reference.{name}"),
+                Problem::Invalid,
+                "φ/θ references and x/y position references (or [[waypoint]]s) are mutually \
+                 exclusive: the position loop makes φd, θd",
+            )),
+            (None, true) => Ok(Vec::new()),
+        }
+    };
     let traj = Trajectory::new([
-        axis(ctx, "phi_rad", &r.phi_rad)?,
-        axis(ctx, "theta_rad", &r.theta_rad)?,
+        tilt_axis("phi_rad", &r.phi_rad)?,
+        tilt_axis("theta_rad", &r.theta_rad)?,
         axis(ctx, "psi_rad", &r.psi_rad)?,
         axis(ctx, "h_m", &r.h_m)?,
     ]);
@@ -594,7 +649,147 @@ fn reference(ctx: &Ctx<'_>, raw: Option<RawReference>) -> Result<Trajectory> {
             ));
         }
     }
-    Ok(traj)
+    Ok((traj, horizontal))
+}
+
+/// An x/y axis: the terms of [`axis`] without smoothstep factors (C² only; the tilt follows the
+/// position's second derivative and the inner law needs the tilt's second derivative, so a
+/// position reference must be C⁴).
+fn position_axis(ctx: &Ctx<'_>, name: &str, raw: &RawAxis) -> Result<Vec<Term>> {
+    if let Some(j) = raw.terms.iter().position(|t| t.smoothstep.is_some()) {
+        return Err(ctx.err(
+            &format!("reference.{name}.terms[{j}].smoothstep"),
+            Problem::Invalid,
+            "a smoothstep is C² only, and a position reference must be C⁴ (the tilt follows its \
+             second derivative, and the inner law needs the tilt's second derivative): use sin/cos \
+             terms, or [[waypoint]]s for moves",
+        ));
+    }
+    axis(ctx, name, raw)
+}
+
+/// The horizontal mode (attitude references, x/y references or waypoints) and `[position]`.
+fn horizontal(
+    ctx: &Ctx<'_>,
+    terms: Option<HorizontalTrajectory>,
+    waypoints: Option<Vec<RawWaypoint>>,
+    raw_position: Option<RawPosition>,
+    plant: &PlantKind,
+    dt_s: f64,
+    gravity_m_s2: f64,
+) -> Result<(Horizontal, PositionControl)> {
+    let horizontal = match (terms, waypoints) {
+        (Some(_), Some(_)) => {
+            return Err(ctx.err(
+                "waypoint",
+                Problem::Invalid,
+                "[[waypoint]]s and reference.x_m / reference.y_m are mutually exclusive: give one",
+            ));
+        }
+        (Some(t), None) => Horizontal::Position(t),
+        (None, Some(w)) => Horizontal::Waypoints(waypoint_list(ctx, &w)?),
+        (None, None) => Horizontal::Attitude,
+    };
+    let key = match &horizontal {
+        Horizontal::Position(_) => "reference.x_m",
+        Horizontal::Waypoints(_) => "waypoint",
+        Horizontal::Attitude => "position",
+    };
+    if horizontal.uses_position_loop() && !matches!(plant, PlantKind::RigidBody(_)) {
+        return Err(ctx.err(
+            key,
+            Problem::Invalid,
+            "horizontal positions need plant.model = \"rigid_body\" (the paper's model (1)/(7) \
+             has no x, y)",
+        ));
+    }
+    if !horizontal.uses_position_loop() && raw_position.is_some() {
+        return Err(ctx.err(
+            "position",
+            Problem::Invalid,
+            "[position] sets the position loop, which flies only with reference.x_m / reference.y_m \
+             or [[waypoint]]s",
+        ));
+    }
+    let d = fcs::position::PositionConfig::default();
+    let p = raw_position.unwrap_or(RawPosition {
+        k_pos_1_s: None,
+        k_vel_1_s: None,
+        filter_omega_rad_s: None,
+        vel_correction_max_m_s: None,
+        accel_feedback_max_m_s2: None,
+        tilt_max_rad: None,
+        leg_accel_max_m_s2: None,
+    });
+    let field = |name: &str, v: Option<f64>, default: f64| -> Result<f64> {
+        ctx.positive(&format!("position.{name}"), v.unwrap_or(default))
+    };
+    let config = fcs::position::PositionConfig {
+        k_pos_1_s: field("k_pos_1_s", p.k_pos_1_s, d.k_pos_1_s)?,
+        k_vel_1_s: field("k_vel_1_s", p.k_vel_1_s, d.k_vel_1_s)?,
+        filter_omega_rad_s: field(
+            "filter_omega_rad_s",
+            p.filter_omega_rad_s,
+            d.filter_omega_rad_s,
+        )?,
+        vel_correction_max_m_s: field(
+            "vel_correction_max_m_s",
+            p.vel_correction_max_m_s,
+            d.vel_correction_max_m_s,
+        )?,
+        accel_feedback_max_m_s2: field(
+            "accel_feedback_max_m_s2",
+            p.accel_feedback_max_m_s2,
+            d.accel_feedback_max_m_s2,
+        )?,
+        tilt_max_rad: field("tilt_max_rad", p.tilt_max_rad, d.tilt_max_rad)?,
+        gravity_m_s2,
+    };
+    if let Err(e) = config.validate(dt_s) {
+        return Err(ctx.err(
+            &format!("position.{}", e.field),
+            Problem::OutOfRange,
+            e.reason,
+        ));
+    }
+    let leg_accel_max_m_s2 = field(
+        "leg_accel_max_m_s2",
+        p.leg_accel_max_m_s2,
+        DEFAULT_LEG_ACCEL_MAX_M_S2,
+    )?;
+    Ok((
+        horizontal,
+        PositionControl {
+            config,
+            leg_accel_max_m_s2,
+        },
+    ))
+}
+
+fn waypoint_list(ctx: &Ctx<'_>, raw: &[RawWaypoint]) -> Result<Vec<fcs::waypoints::Waypoint>> {
+    if raw.is_empty() {
+        return Err(ctx.err(
+            "waypoint",
+            Problem::Invalid,
+            "at least one [[waypoint]] is needed",
+        ));
+    }
+    raw.iter()
+        .enumerate()
+        .map(|(i, w)| {
+            let key = |f: &str| format!("waypoint[{i}].{f}");
+            Ok(fcs::waypoints::Waypoint {
+                pos_ne_m: [
+                    ctx.finite(&key("north_m"), w.north_m)?,
+                    ctx.finite(&key("east_m"), w.east_m)?,
+                ],
+                acceptance_radius_m: ctx
+                    .positive(&key("acceptance_radius_m"), w.acceptance_radius_m)?,
+                hold_s: ctx.nonneg(&key("hold_s"), w.hold_s.unwrap_or(0.0))?,
+                speed_m_s: ctx.positive(&key("speed_m_s"), w.speed_m_s)?,
+            })
+        })
+        .collect()
 }
 
 fn faults(ctx: &Ctx<'_>, raw: Vec<RawFault>, duration_s: f64) -> Result<FaultSchedule> {
