@@ -89,6 +89,19 @@ pub const METRIC_PATHS: &[&str] = &[
     "force_n.max.2",
     "force_n.max.3",
     "saturated_steps",
+    "position.pre_fault.horizontal_error_m.rms",
+    "position.pre_fault.horizontal_error_m.max_abs",
+    "position.post_fault.horizontal_error_m.rms",
+    "position.post_fault.horizontal_error_m.max_abs",
+    "position.tilt_limited_steps",
+    "position.mission.waypoints_total",
+    "position.mission.waypoints_reached",
+    "position.mission.complete",
+    "position.mission.complete_s",
+    "position.mission.cross_track_m.rms",
+    "position.mission.cross_track_m.max_abs",
+    "position.mission.post_fault_cross_track_m.rms",
+    "position.mission.post_fault_cross_track_m.max_abs",
 ];
 
 /// How the vehicle is flown horizontally.

@@ -6,15 +6,25 @@
 //! integrated over [t_k, t_k + dt] with the limited force held (zero-order hold, RK4 inside the
 //! plant). Samples k = 0 … N are logged; there is no plant step after the last one.
 //!
+//! A scenario that flies the outer position loop (`reference.x_m`/`y_m` or `[[waypoint]]`s,
+//! rigid body only) runs [`run_position_in_process`]: at each sample the horizontal reference
+//! (terms, or the waypoint follower given the vehicle's position) and the plant's true
+//! horizontal position and velocity go through `fcs::position::PositionLoop`, whose φd, θd
+//! and derivatives replace the first two axes of the reference before the same
+//! [`ClosedLoop::control`]. The scenario's state noise has no horizontal terms, so the loop sees
+//! the true horizontal state.
+//!
 //! No heap allocation per step: the sample log is reserved up front (tested in
 //! `tests/no_allocation_in_step.rs`).
 
-use crate::record::{RunRecord, Sample};
+use crate::record::{PositionSample, RunRecord, Sample};
 use dobc::kinematics::paper_state;
 use dobc::{Dobc, Gains, Law, Model, Reference, State};
+use fcs::position::{HorizontalState, Jet, OtherAxes, PositionLoop};
+use fcs::waypoints::WaypointFollower;
 use plant::Plant;
 use plant::sensors::Sensors;
-use scenario::Scenario;
+use scenario::{Horizontal, Scenario};
 use std::time::Instant;
 
 /// A plant, the sensors the controller looks through, and the controller, stepped in lockstep
@@ -163,11 +173,140 @@ pub fn simulate(
         law,
         samples,
         wall_s: start.elapsed().as_secs_f64(),
+        position: Vec::new(),
+    }
+}
+
+/// Where the horizontal reference comes from.
+#[derive(Debug)]
+enum Source<'a> {
+    Terms(&'a scenario::HorizontalTrajectory),
+    Waypoints(WaypointFollower),
+}
+
+/// The position-loop front end of one run: the horizontal reference source and the loop.
+#[derive(Debug)]
+pub struct PositionFrontEnd<'a> {
+    scenario: &'a Scenario,
+    source: Source<'a>,
+    position_loop: PositionLoop,
+}
+
+impl<'a> PositionFrontEnd<'a> {
+    /// The front end for `scenario`, or `None` when it flies attitude references.
+    pub fn for_scenario(scenario: &'a Scenario) -> Option<Self> {
+        let source = match &scenario.horizontal {
+            Horizontal::Attitude => return None,
+            Horizontal::Position(traj) => Source::Terms(traj),
+            Horizontal::Waypoints(w) => Source::Waypoints(WaypointFollower::new(
+                w.clone(),
+                scenario.start_ne_m(),
+                0.0,
+                scenario.position.leg_accel_max_m_s2,
+            )),
+        };
+        // The configuration was validated for this period when the scenario was loaded.
+        let position_loop = PositionLoop::new(scenario.position.config, scenario.dt_s).ok()?;
+        Some(Self {
+            scenario,
+            source,
+            position_loop,
+        })
+    }
+
+    /// The inner-loop reference at `t_s` with the vehicle in `truth`: the scenario's ψ and h
+    /// axes, φd and θd from the position loop. Returns it with the position sample to log.
+    pub fn reference(
+        &mut self,
+        t_s: f64,
+        truth: &dobc::kinematics::RigidState,
+    ) -> (Reference, PositionSample) {
+        let p = truth.position_ned_m;
+        let v = truth.velocity_ned_m_s;
+        let hs = HorizontalState {
+            pos_ne_m: [p.x, p.y],
+            vel_ne_m_s: [v.x, v.y],
+        };
+        let mut sample = PositionSample {
+            t_s,
+            pos_ne_m: hs.pos_ne_m,
+            vel_ne_m_s: hs.vel_ne_m_s,
+            ..PositionSample::default()
+        };
+        let hr = match &mut self.source {
+            Source::Terms(traj) => traj.eval(t_s),
+            Source::Waypoints(f) => {
+                let st = f.step(t_s, hs.pos_ne_m);
+                sample.target = Some(st.target);
+                sample.reached = st.reached;
+                sample.complete = st.complete;
+                let on_leg = !st.complete && st.reached.is_none() && {
+                    // Flying toward the target: not yet held there.
+                    let wp = f.waypoints()[st.target].pos_ne_m;
+                    st.reference.pos_ne_m != wp || st.reference.vel_ne_m_s != [0.0, 0.0]
+                };
+                if on_leg {
+                    let (from, dir) = f.leg().line();
+                    let (dx, dy) = (hs.pos_ne_m[0] - from[0], hs.pos_ne_m[1] - from[1]);
+                    sample.cross_track_m = Some((dx * dir[1] - dy * dir[0]).abs());
+                }
+                st.reference
+            }
+        };
+        sample.reference = hr;
+        let mut reference = self.scenario.reference.eval(t_s);
+        let h = self.scenario.reference.jet4(3, t_s);
+        let other = OtherAxes {
+            yaw_rad: Jet::new(reference.pos[2], reference.vel[2], reference.acc[2]),
+            h_acc_m_s2: Jet::new(h[2], h[3], h[4]),
+        };
+        let out = self.position_loop.step(&hr, &hs, &other);
+        sample.tilt_limited = out.tilt_limited;
+        out.apply(&mut reference);
+        (reference, sample)
+    }
+}
+
+/// Runs `closed_loop` for samples k = 0 … `steps` with φd, θd from `front` (the position loop)
+/// and ψd, hd from the scenario, and returns the record with its position samples.
+pub fn simulate_position(
+    mut closed_loop: ClosedLoop,
+    steps: u64,
+    mut front: PositionFrontEnd<'_>,
+) -> RunRecord {
+    let law = closed_loop.controller().law();
+    let n = usize::try_from(steps).map_or(0, |n| n.saturating_add(1));
+    let mut samples = Vec::with_capacity(n);
+    let mut position = Vec::with_capacity(n);
+    let start = Instant::now();
+    for k in 0..=steps {
+        let truth = closed_loop.plant().truth();
+        let (r, p) = front.reference(closed_loop.time_s(), &truth.state);
+        samples.push(closed_loop.control(&r));
+        position.push(p);
+        if k < steps {
+            closed_loop.advance();
+        }
+    }
+    RunRecord {
+        law,
+        samples,
+        wall_s: start.elapsed().as_secs_f64(),
+        position,
     }
 }
 
 /// Runs `scenario` in this process with `law` flying: t_k = k dt for k = 0 … `scenario.steps`.
+/// Scenarios with horizontal position references or waypoints fly the position loop
+/// ([`simulate_position`]); the others their attitude references ([`simulate`]).
 pub fn run_in_process(scenario: &Scenario, law: Law) -> RunRecord {
+    if let Some(front) = PositionFrontEnd::for_scenario(scenario) {
+        return simulate_position(
+            ClosedLoop::for_scenario(scenario, law),
+            scenario.steps,
+            front,
+        );
+    }
     let reference = &scenario.reference;
     simulate(
         ClosedLoop::for_scenario(scenario, law),

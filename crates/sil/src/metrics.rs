@@ -187,6 +187,129 @@ pub struct RunMetrics {
     pub criteria: CriteriaOutcome,
     /// Wall-clock performance.
     pub perf: Perf,
+    /// Horizontal position and mission figures, only for runs that flew the position loop
+    /// (absent from `metrics.json` otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub position: Option<PositionMetrics>,
+}
+
+/// Horizontal position error |p − p_r| over one window [m].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct HorizontalWindow {
+    /// RMS and largest |p − p_r| [m].
+    pub horizontal_error_m: Stats,
+}
+
+/// One waypoint's outcome.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct WaypointOutcome {
+    /// Time it was reached [s] (`null`: never).
+    pub reached_s: Option<f64>,
+    /// Horizontal distance from it when reached [m] (≤ its acceptance radius).
+    pub distance_at_reach_m: Option<f64>,
+    /// Its acceptance radius [m].
+    pub acceptance_radius_m: f64,
+    /// Closest the vehicle came to it over the run [m].
+    pub closest_m: f64,
+}
+
+/// Waypoint mission figures.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MissionMetrics {
+    /// Number of waypoints.
+    pub waypoints_total: usize,
+    /// Number reached inside their acceptance radius.
+    pub waypoints_reached: usize,
+    /// 1 when every waypoint was reached and held, else 0.
+    pub complete: u8,
+    /// Time the last hold ended [s] (`null`: not complete).
+    pub complete_s: Option<f64>,
+    /// Distance from each leg's straight line while the leg is flown [m].
+    pub cross_track_m: Stats,
+    /// The same after the first fault onset [m].
+    pub post_fault_cross_track_m: Stats,
+    /// Per waypoint, in order.
+    pub waypoints: Vec<WaypointOutcome>,
+}
+
+/// Horizontal position figures of a run that flew the position loop.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PositionMetrics {
+    /// t < first fault onset.
+    pub pre_fault: HorizontalWindow,
+    /// t ≥ first fault onset.
+    pub post_fault: HorizontalWindow,
+    /// Samples at which the loop projected its acceleration onto the tilt limit.
+    pub tilt_limited_steps: usize,
+    /// Waypoint runs only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mission: Option<MissionMetrics>,
+}
+
+/// The position figures of `record` (`None` when it has no position samples), with
+/// `waypoints` the scenario's waypoints when it flew them.
+pub fn position_metrics(
+    record: &RunRecord,
+    fault_onset_s: Option<f64>,
+    waypoints: Option<&[fcs::waypoints::Waypoint]>,
+) -> Option<PositionMetrics> {
+    let p = &record.position;
+    if p.is_empty() {
+        return None;
+    }
+    let onset = fault_onset_s.unwrap_or(f64::INFINITY);
+    let window = |post: bool| HorizontalWindow {
+        horizontal_error_m: Stats::of(
+            p.iter()
+                .filter(|s| (s.t_s >= onset) == post)
+                .map(|s| s.horizontal_error_m()),
+        ),
+    };
+    let mission = waypoints.map(|wps| {
+        let outcomes: Vec<WaypointOutcome> = wps
+            .iter()
+            .enumerate()
+            .map(|(i, w)| {
+                let dist = |s: &crate::record::PositionSample| {
+                    (s.pos_ne_m[0] - w.pos_ne_m[0]).hypot(s.pos_ne_m[1] - w.pos_ne_m[1])
+                };
+                let at = p.iter().find(|s| s.reached == Some(i));
+                WaypointOutcome {
+                    reached_s: at.map(|s| s.t_s),
+                    distance_at_reach_m: at.map(dist),
+                    acceptance_radius_m: w.acceptance_radius_m,
+                    closest_m: p.iter().map(dist).fold(f64::INFINITY, f64::min),
+                }
+            })
+            .collect();
+        let reached = outcomes
+            .iter()
+            .filter(|o| {
+                o.distance_at_reach_m
+                    .is_some_and(|d| d <= o.acceptance_radius_m)
+            })
+            .count();
+        let complete_s = p.iter().find(|s| s.complete).map(|s| s.t_s);
+        MissionMetrics {
+            waypoints_total: wps.len(),
+            waypoints_reached: reached,
+            complete: u8::from(complete_s.is_some()),
+            complete_s,
+            cross_track_m: Stats::of(p.iter().filter_map(|s| s.cross_track_m)),
+            post_fault_cross_track_m: Stats::of(
+                p.iter()
+                    .filter(|s| s.t_s >= onset)
+                    .filter_map(|s| s.cross_track_m),
+            ),
+            waypoints: outcomes,
+        }
+    });
+    Some(PositionMetrics {
+        pre_fault: window(false),
+        post_fault: window(true),
+        tilt_limited_steps: p.iter().filter(|s| s.tilt_limited).count(),
+        mission,
+    })
 }
 
 /// Converts a tracking error (rad, rad, rad, m) to report units (deg, deg, deg, m).
@@ -291,6 +414,7 @@ pub fn run_metrics(record: &RunRecord, fault_onset_s: Option<f64>, dt_s: f64) ->
             wall_s: record.wall_s,
             steps_per_s: record.steps_per_s(),
         },
+        position: None,
     }
 }
 

@@ -73,6 +73,11 @@ pub fn compute_report(scenario: &Scenario, runs: &[RunRecord]) -> anyhow::Result
     let mut runs_json = serde_json::Map::new();
     for record in runs {
         let mut m = metrics::run_metrics(record, onset, scenario.dt_s);
+        let waypoints = match &scenario.horizontal {
+            scenario::Horizontal::Waypoints(w) => Some(w.as_slice()),
+            _ => None,
+        };
+        m.position = metrics::position_metrics(record, onset, waypoints);
         let value = serde_json::to_value(&m).context("serialising run metrics")?;
         m.criteria = metrics::evaluate_criteria(&value, record.law, &scenario.criteria);
         runs_json.insert(
@@ -200,6 +205,50 @@ pub fn format_table(report: &Report) -> String {
         add(format!("F{} min / max [N]", i + 1), &|m| {
             format!("{} / {}", num(m.force_n.min[i]), num(m.force_n.max[i]))
         });
+    }
+    if report.runs.iter().any(|m| m.position.is_some()) {
+        let pos = |m: &RunMetrics, post: bool, rms: bool| {
+            m.position.as_ref().map_or(f64::NAN, |p| {
+                let w = if post { p.post_fault } else { p.pre_fault };
+                if rms {
+                    w.horizontal_error_m.rms
+                } else {
+                    w.horizontal_error_m.max_abs
+                }
+            })
+        };
+        for (window, post) in [("pre-fault", false), ("post-fault", true)] {
+            add(format!("{window} RMS horizontal error [m]"), &|m| {
+                num(pos(m, post, true))
+            });
+            add(format!("{window} max horizontal error [m]"), &|m| {
+                num(pos(m, post, false))
+            });
+        }
+        if report
+            .runs
+            .iter()
+            .any(|m| m.position.as_ref().is_some_and(|p| p.mission.is_some()))
+        {
+            let mission = |m: &RunMetrics| m.position.as_ref().and_then(|p| p.mission.clone());
+            add("cross-track RMS / max [m]".to_string(), &|m| {
+                mission(m).map_or("—".into(), |x| {
+                    format!(
+                        "{} / {}",
+                        num(x.cross_track_m.rms),
+                        num(x.cross_track_m.max_abs)
+                    )
+                })
+            });
+            add("waypoints reached".to_string(), &|m| {
+                mission(m).map_or("—".into(), |x| {
+                    format!("{} of {}", x.waypoints_reached, x.waypoints_total)
+                })
+            });
+            add("mission complete at [s]".to_string(), &|m| {
+                mission(m).map_or("—".into(), |x| x.complete_s.map_or("no".into(), num))
+            });
+        }
     }
     add("saturated steps".to_string(), &|m| {
         m.saturated_steps.to_string()

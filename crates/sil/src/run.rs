@@ -461,6 +461,7 @@ pub fn fly(
             law,
             samples,
             wall_s,
+            position: Vec::new(),
         },
         plant_summary,
         autopilot_summary,

@@ -96,8 +96,12 @@ fn metrics_json_has_every_key_of_the_contract() {
             number(run, "perf.wall_s") > 0.0 && number(run, "perf.steps_per_s") > 0.0,
             "{law}: perf"
         );
-        // Every path a scenario's criteria may name resolves to a finite number.
-        for path in scenario::METRIC_PATHS {
+        // Every path a scenario's criteria may name resolves to a finite number (the
+        // `position.*` ones only in runs that fly the position loop: tests/position_scenarios.rs).
+        for path in scenario::METRIC_PATHS
+            .iter()
+            .filter(|p| !p.starts_with("position."))
+        {
             assert!(number(run, path).is_finite(), "{law}: `{path}`");
         }
     }
@@ -152,6 +156,7 @@ fn steps_csv_reads_back_to_the_same_samples_and_report() {
             law: record.law,
             samples,
             wall_s: record.wall_s,
+            position: Vec::new(),
         });
     }
     let again = compute_report(&p.scenario, &runs).expect("report");
