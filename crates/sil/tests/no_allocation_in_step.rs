@@ -46,3 +46,39 @@ fn a_thousand_closed_loop_steps_allocate_nothing() {
         );
     }
 }
+
+/// The same with the position loop in front (waypoint follower, position loop, rigid body):
+/// 2000 steps across a leg and the fault onset of the square mission allocate nothing.
+#[test]
+fn position_loop_steps_allocate_nothing() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/square-mission.toml");
+    let scenario = Scenario::load(&path).expect("square-mission.toml loads");
+    let mut cl = ClosedLoop::for_scenario(&scenario, Law::Dobc);
+    let mut front =
+        sil::closed_loop::PositionFrontEnd::for_scenario(&scenario).expect("flies positions");
+    let mut log = Vec::with_capacity(2000);
+    for _ in 0..19_000 {
+        let truth = cl.plant().truth();
+        let (r, _) = front.reference(cl.time_s(), &truth.state);
+        cl.control(&r);
+        cl.advance();
+    }
+    let n = allocations_in(|| {
+        for _ in 0..2000 {
+            let truth = cl.plant().truth();
+            let (r, p) = front.reference(cl.time_s(), &truth.state);
+            log.push((cl.control(&r), p));
+            cl.advance();
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations in 2000 position-loop steps");
+    assert!(
+        log.iter().any(|(s, _)| s.df_true_n.amax() > 0.1),
+        "the fault was active"
+    );
+    assert!(
+        log.iter().any(|(_, p)| p.cross_track_m.is_some()),
+        "a leg was flown"
+    );
+}
