@@ -37,10 +37,12 @@ fn every_file_in_scenarios_loads_and_is_named_after_its_file() {
         names,
         [
             "abrupt-fault",
+            "hover-position",
             "lost-rotor",
             "noisy",
             "paper",
             "saturation",
+            "square-mission",
             "x-frame"
         ]
     );
