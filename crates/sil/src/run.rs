@@ -643,6 +643,14 @@ pub fn run_and_report(
 /// Entry point of `sil run`.
 pub fn main(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let scenario = Scenario::load(&args.scenario).context("refused scenario")?;
+    // The autopilot's trajectory pilot flies attitude references only; flying the position
+    // loop through the two processes (and logging its columns) is not built yet.
+    anyhow::ensure!(
+        !scenario.horizontal.uses_position_loop(),
+        "{}: horizontal position references and waypoints fly in `sil batch` only; \
+         `sil run` (autopilot + plant-sim) does not fly the position loop yet",
+        scenario.origin
+    );
     anyhow::ensure!(
         args.speed.is_finite() && args.speed >= 0.0,
         "--speed must be ≥ 0, got {}",

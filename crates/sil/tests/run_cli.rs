@@ -67,3 +67,22 @@ fn sil_run_without_the_binaries_says_where_it_looked() {
         "{stderr}"
     );
 }
+
+#[test]
+fn sil_run_refuses_a_position_scenario_and_points_to_sil_batch() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/square-mission.toml");
+    let o = sil(
+        &["run", &path.display().to_string(), "--out", "r"],
+        dir.path(),
+        None,
+    );
+    let stderr = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "stderr:\n{stderr}");
+    assert!(
+        stderr.contains("square-mission.toml") && stderr.contains("`sil batch` only"),
+        "{stderr}"
+    );
+    assert!(!dir.path().join("r").exists(), "nothing was flown");
+}
