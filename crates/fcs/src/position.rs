@@ -191,11 +191,11 @@ pub struct PositionConfig {
 }
 
 impl Default for PositionConfig {
-    /// The gains measured on the rigid body with the paper's inner loop (K1 = K2 = 2, inner
-    /// error poles −2 ± j): k_p = 1 /s, k_v = 2 /s put the outer poles at −1 ± j (with a
-    /// perfect inner loop and filter), half the inner loop's rate; ω = 10 rad/s keeps the filter
-    /// lag (2/ω = 0.2 s) below the outer loop's time constant. Limits: 2 m/s velocity
-    /// correction, 3 m/s² feedback acceleration, 35° tilt, g = 9.81 m/s².
+    /// Gains chosen against the paper's inner loop (K1 = K2 = 2, inner error poles −2 ± j):
+    /// k_p = 1 /s, k_v = 2 /s put the outer poles at −1 ± j without the filter (half the
+    /// inner loop's rate); with the ω = 10 rad/s filter the linearised loop's roots are
+    /// −1.29 ± 1.50j, −3.74 and −13.68 (`docs/math.md`). Limits: 2 m/s velocity correction,
+    /// 3 m/s² feedback acceleration, 35° tilt, g = 9.81 m/s².
     fn default() -> Self {
         Self {
             k_pos_1_s: 1.0,

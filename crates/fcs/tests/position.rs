@@ -208,6 +208,14 @@ fn linearised_loop_follows_its_closed_form_solution() {
         assert!(acc.norm() < 1e-9, "root {root} leaves {acc}");
         assert!(root.re < 0.0, "unstable root {root}");
     }
+    // The defaults' slowest pair (docs/math.md): −1.289 ± 1.499j.
+    let slowest = m
+        .complex_eigenvalues()
+        .iter()
+        .copied()
+        .max_by(|a, b| a.re.total_cmp(&b.re))
+        .unwrap();
+    assert!((slowest.re + 1.2886).abs() < 1e-3 && (slowest.im.abs() - 1.4988).abs() < 1e-3);
     let x0 = Vector4::new(1.0, 0.0, 0.0, 0.0);
     let mut pl = PositionLoop::new(c, DT).unwrap();
     let (mut p, mut v) = (1.0, 0.0);
