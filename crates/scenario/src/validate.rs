@@ -752,6 +752,20 @@ fn horizontal(
             e.reason,
         ));
     }
+    if let Horizontal::Position(traj) = &horizontal {
+        let need = traj.accel_bound_m_s2();
+        let can = gravity_m_s2 * config.tilt_max_rad.tan();
+        if need >= can {
+            return Err(ctx.err(
+                "reference.x_m",
+                Problem::OutOfRange,
+                format!(
+                    "the x/y terms can ask for {need:.3} m/s² of horizontal acceleration \
+                     (Σ |amp| ω² over both axes), at or beyond g tan(position.tilt_max_rad) = {can:.3} m/s²"
+                ),
+            ));
+        }
+    }
     let leg_accel_max_m_s2 = field(
         "leg_accel_max_m_s2",
         p.leg_accel_max_m_s2,

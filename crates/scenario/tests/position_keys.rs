@@ -140,6 +140,26 @@ fn positions_need_the_rigid_body() {
 }
 
 #[test]
+fn xy_terms_asking_for_more_than_the_tilt_limit_are_refused() {
+    // 10 m at 1 rad/s asks for 10 m/s², beyond 9.81 tan(35°) = 6.87 m/s².
+    refuse(
+        &with_xy("[{ amp = 10.0, sin = { omega_rad_s = 1.0 } }]", "[]"),
+        "reference.x_m",
+        Problem::OutOfRange,
+        &["10.000 m/s²", "6.869 m/s²"],
+    );
+    // 5 m at 1 rad/s (5 m/s²) fits.
+    let s = parse(&with_xy(
+        "[{ amp = 5.0, sin = { omega_rad_s = 1.0 } }]",
+        "[]",
+    ));
+    let Horizontal::Position(t) = &s.horizontal else {
+        panic!()
+    };
+    assert!((t.accel_bound_m_s2() - 5.0).abs() < 1e-12);
+}
+
+#[test]
 fn a_smoothstep_in_a_position_term_is_refused_as_c2_only() {
     refuse(
         &with_xy(
