@@ -56,6 +56,7 @@ pub const SIGMA7_PEAK_SLOPE: f64 = 35.0 / 16.0;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Leg {
     from_ne_m: [f64; 2],
+    to_ne_m: [f64; 2],
     dir: [f64; 2],
     length_m: f64,
     speed_m_s: f64,
@@ -77,6 +78,7 @@ impl Leg {
         if length_m.is_nan() || length_m <= 1e-9 {
             return Self {
                 from_ne_m: to_ne_m,
+                to_ne_m,
                 dir: [0.0, 0.0],
                 length_m: 0.0,
                 speed_m_s: 0.0,
@@ -89,6 +91,7 @@ impl Leg {
         let cruise_s = ((length_m - speed * ramp_s) / speed).max(0.0);
         Self {
             from_ne_m,
+            to_ne_m,
             dir: [d[0] / length_m, d[1] / length_m],
             length_m,
             speed_m_s: speed,
@@ -151,8 +154,12 @@ impl Leg {
         [self.length_m, 0.0, 0.0, 0.0, 0.0]
     }
 
-    /// The horizontal reference at `tau_s` after the start.
+    /// The horizontal reference at `tau_s` after the start: exactly the end point, at rest,
+    /// from [`Leg::duration_s`] on.
     pub fn eval(&self, tau_s: f64) -> HorizontalReference {
+        if tau_s >= self.duration_s() {
+            return HorizontalReference::hold(self.to_ne_m);
+        }
         let p = self.path(tau_s);
         let d = self.dir;
         HorizontalReference {
@@ -177,6 +184,9 @@ pub struct FollowerStatus {
     pub target: usize,
     /// The waypoint reached at this sample, if any.
     pub reached: Option<usize>,
+    /// A leg is being flown: its waypoint is not reached yet (the reference may already wait
+    /// there for the vehicle).
+    pub on_leg: bool,
     /// Every waypoint has been reached and held.
     pub complete: bool,
 }
@@ -266,6 +276,7 @@ impl WaypointFollower {
             reference: self.leg.eval(t_s - self.leg_start_s),
             target: self.target,
             reached,
+            on_leg: !self.complete && self.reached_at_s.is_none(),
             complete: self.complete,
         }
     }

@@ -320,8 +320,13 @@ fn follower_waits_for_the_vehicle_then_holds_then_flies_the_next_leg() {
     }
     assert_eq!(f.step(t, [0.0, 0.0]).reference.pos_ne_m, [10.0, 0.0]);
     // Now it arrives (0.4 m off): reached at once, held for 1 s, then leg 2 starts there.
+    assert!(
+        f.step(t, [0.0, 0.0]).on_leg,
+        "waiting for the vehicle is still the leg"
+    );
     let s = f.step(t, [10.0, 0.4]);
     assert_eq!(s.reached, Some(0));
+    assert!(!s.on_leg);
     let t_reached = t;
     while t < t_reached + 0.99 {
         t += 0.01;
@@ -331,6 +336,7 @@ fn follower_waits_for_the_vehicle_then_holds_then_flies_the_next_leg() {
     t += 0.02;
     let s = f.step(t, [10.0, 0.4]);
     assert_eq!(s.target, 1);
+    assert!(s.on_leg);
     assert!((s.reference.pos_ne_m[0] - 10.0).abs() < 1e-12 && s.reference.pos_ne_m[1] < 1e-3);
     let d1 = f.leg().duration_s();
     let s = f.step(t + d1 + 0.01, [10.0, 10.0]);

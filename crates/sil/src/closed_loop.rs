@@ -240,12 +240,7 @@ impl<'a> PositionFrontEnd<'a> {
                 sample.target = Some(st.target);
                 sample.reached = st.reached;
                 sample.complete = st.complete;
-                let on_leg = !st.complete && st.reached.is_none() && {
-                    // Flying toward the target: not yet held there.
-                    let wp = f.waypoints()[st.target].pos_ne_m;
-                    st.reference.pos_ne_m != wp || st.reference.vel_ne_m_s != [0.0, 0.0]
-                };
-                if on_leg {
+                if st.on_leg {
                     let (from, dir) = f.leg().line();
                     let (dx, dy) = (hs.pos_ne_m[0] - from[0], hs.pos_ne_m[1] - from[1]);
                     sample.cross_track_m = Some((dx * dir[1] - dy * dir[0]).abs());
