@@ -2,6 +2,7 @@
 //! the fixed-rate step that ties observer and law together.
 
 use crate::Vec4;
+use crate::allocation::AllocationStage;
 use crate::model::{Model, State};
 use crate::observer::{FaultObserver, MAX_A_DT, Terms};
 
@@ -184,10 +185,17 @@ pub struct StepStatus {
     pub s2: Vec4,
     /// Forces demanded by the law before limiting [N].
     pub force_demand_n: Vec4,
-    /// Forces commanded to the rotors, limited to [0, F_max] [N].
+    /// Forces commanded to the rotors, within [0, F_max] by the model's allocation rule
+    /// ([`crate::allocation`]) [N].
     pub force_n: Vec4,
-    /// Per motor: the demand was outside [0, F_max] and was limited.
+    /// Per motor: the demand was outside [0, F_max], so the allocation changed the command.
     pub saturated: [bool; 4],
+    /// Which allocation rule produced `force_n`.
+    pub allocation: AllocationStage,
+    /// Yaw torque the allocation added to the demand [N m].
+    pub yaw_shift_n_m: f64,
+    /// Collective thrust the allocation added to the demand [N] (negative: reduced).
+    pub thrust_shift_n: f64,
     /// The input (state or reference) was not finite: the step was refused, the previous
     /// command is held and the observer was not advanced.
     pub input_rejected: bool,
@@ -201,8 +209,9 @@ impl StepStatus {
 }
 
 /// The fixed-rate loop of Fig. 1: at each sample t_k the observer gives ΔF̂_k = ẑ_k + P(ξ_k),
-/// the law gives F_k, F_k is limited, and ẑ advances to t_k + dt with the limited F_k held
-/// (the force the rotors are asked for, which is what the observer must compare against).
+/// the law gives F_k, F_k is brought within [0, F_max] by the model's allocation rule
+/// ([`crate::allocation`]), and ẑ advances to t_k + dt with that limited F_k held (the force
+/// the rotors are asked for, which is what the observer must compare against).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Dobc {
     model: Model,
@@ -256,7 +265,8 @@ impl Dobc {
             &terms.g_inv,
             &terms.f,
         );
-        let (force_n, saturated) = saturate(&out.force_n, self.model.vehicle().force_max_n);
+        let alloc = self.model.allocate(&out.force_n);
+        let force_n = alloc.force_n;
         self.observer
             .advance_with(&self.model, &a, self.dt_s, &terms, &force_n);
         self.last = StepStatus {
@@ -265,7 +275,10 @@ impl Dobc {
             s2: out.s2,
             force_demand_n: out.force_n,
             force_n,
-            saturated,
+            saturated: alloc.saturated,
+            allocation: alloc.stage,
+            yaw_shift_n_m: alloc.yaw_shift_n_m,
+            thrust_shift_n: alloc.thrust_shift_n,
             input_rejected: false,
         };
         self.last

@@ -12,6 +12,7 @@
 //! | eqs. (10)–(13), Prop. 1: fault observer (eq. 13 corrected to `ẑ + P`), forward-Euler discretisation | [`FaultObserver`] |
 //! | eqs. (25)–(26), Prop. 2: composite DOBC law; plain backstepping without `−ΔF̂` | [`control_law`], [`Law`] |
 //! | Remarks 2–3, condition (31) | [`bounds`] |
+//! | beyond the paper: forces within `[0, F_max]`, yaw given up first, then thrust | [`allocation`] |
 //! | the closed loop at a fixed rate | [`Dobc`], [`StepStatus`] |
 //!
 //! Frames: body axes are FRD (x forward, y right, z down); φ is roll about x, θ pitch about y,
@@ -21,6 +22,7 @@
 //! Ordering conventions: the generalised coordinates are ξ1 = (φ, θ, ψ, h) and
 //! ξ2 = (φ̇, θ̇, ψ̇, ḣ); force vectors are (F1, F2, F3, F4), motors 1..4.
 
+pub mod allocation;
 pub mod bounds;
 mod control;
 pub mod kinematics;
@@ -29,6 +31,7 @@ mod observer;
 pub mod trig;
 mod vehicle;
 
+pub use allocation::{Allocation, AllocationResult, AllocationStage};
 pub use control::{Dobc, Gains, Law, LawOutput, Reference, StepStatus, control_law, saturate};
 pub use model::{MIN_TILT_COSINE, Model, State};
 pub use observer::{FaultObserver, MAX_A_DT};

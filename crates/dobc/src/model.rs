@@ -1,5 +1,6 @@
 //! The paper's model, eqs. (1)–(7), in the compact form (2).
 
+use crate::allocation::{self, Allocation, AllocationResult, Directions};
 use crate::vehicle::{Vehicle, VehicleError};
 use crate::{Mat4, Vec4};
 
@@ -46,6 +47,10 @@ pub struct Model {
     g_const: [f64; 3],
     g_inv_const: [f64; 3],
     inv_mass: f64,
+    /// How demands outside `[0, F_max]` are brought inside, and the yaw and thrust columns of
+    /// `B⁻¹` it moves along.
+    allocation: Allocation,
+    directions: Directions,
 }
 
 impl Model {
@@ -81,7 +86,35 @@ impl Model {
             g_const: [l / ix, l / iy, 1.0 / iz],
             g_inv_const: [ix / l, iy / l, iz],
             inv_mass: 1.0 / vehicle.mass_kg,
+            allocation: Allocation::default(),
+            directions: Directions {
+                yaw: b_inv.column(2).into_owned(),
+                thrust: b_inv.column(3).into_owned(),
+            },
         })
+    }
+
+    /// This model with `allocation` as the rule for demands outside `[0, F_max]`
+    /// (default [`Allocation::Prioritized`]).
+    pub fn with_allocation(mut self, allocation: Allocation) -> Self {
+        self.allocation = allocation;
+        self
+    }
+
+    /// The allocation rule in use.
+    pub fn allocation(&self) -> Allocation {
+        self.allocation
+    }
+
+    /// Brings the demanded rotor forces `demand_n` inside `[0, F_max]` by the model's
+    /// allocation rule ([`crate::allocation`]). A demand inside the limits is returned as it is.
+    pub fn allocate(&self, demand_n: &Vec4) -> AllocationResult {
+        allocation::allocate(
+            self.allocation,
+            &self.directions,
+            demand_n,
+            self.vehicle.force_max_n,
+        )
     }
 
     /// The paper's vehicle (Table I, "+" frame).

@@ -526,7 +526,7 @@ fn observer_gain_up_to_one_over_dt_converges_and_beyond_is_refused() {
 #[test]
 fn dobc_step_equals_the_public_pieces_composed() {
     // Dobc::step shares G⁻¹, f and P between observer and law for speed; it must compute
-    // exactly what estimate → control_law → saturate → advance compute (to rounding: 1e-12).
+    // exactly what estimate → control_law → allocate → advance compute (to rounding: 1e-12).
     let model = Model::paper();
     let g = Gains::paper();
     let s0 = State::new(
@@ -541,7 +541,7 @@ fn dobc_step_equals_the_public_pieces_composed() {
         let st = ctl.step(&s, &r);
         let df_hat = obs.estimate(&model, &g.a, &s);
         let out = control_law(&model, &g, &s, &r, &df_hat);
-        let (f, _) = saturate(&out.force_n, model.vehicle().force_max_n);
+        let f = model.allocate(&out.force_n).force_n;
         obs.advance(&model, &g.a, 1e-3, &s, &f);
         assert!((st.df_hat - df_hat).amax() < 1e-12 && (st.force_n - f).amax() < 1e-12);
         s = rk4(
