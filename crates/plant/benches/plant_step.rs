@@ -65,6 +65,7 @@ fn bench_step(c: &mut Criterion) {
         ground_contact: true,
         wind_ned_m_s: Vector3::new(2.0, -1.0, 0.0),
         linear_drag_n_s_m: 0.3,
+        ..RigidBodyOptions::default()
     };
     let rigid = RigidBody::new(Vehicle::paper(), rigid0, paper_faults(), options);
     assert!(

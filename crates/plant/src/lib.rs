@@ -5,7 +5,8 @@
 //! - [`PaperPlant`]: the paper's model, eq. (1)/(7), exactly, for reproduction;
 //! - [`RigidBody`]: a 6-DoF rigid body (quaternion attitude, NED position/velocity, body rates
 //!   with gyroscopic coupling, thrust and yaw torque per rotor from the vehicle geometry,
-//!   optional first-order motor lag, ground contact, wind).
+//!   optional first-order motor lag, ground contact, wind with seeded turbulence and discrete
+//!   gusts acting through linear and quadratic drag and its moment, rotational damping).
 //!
 //! Both integrate with classical RK4 over one step with the commanded forces held
 //! (zero-order hold); faults ([`FaultSchedule`]) are evaluated at the RK4 stage times. Both are
@@ -22,7 +23,9 @@ pub mod sensors;
 
 pub use faults::{FaultEvent, FaultKind, FaultSchedule};
 pub use paper::PaperPlant;
-pub use rigid_body::{MAX_SUBSTEPS, RigidBody, RigidBodyError, RigidBodyOptions};
+pub use rigid_body::{
+    Gust, MAX_GUSTS, MAX_SUBSTEPS, RigidBody, RigidBodyError, RigidBodyOptions, Turbulence,
+};
 
 use dobc::Vec4;
 use dobc::kinematics::RigidState;

@@ -6,14 +6,24 @@
 //! Dynamics (SI, NED world, FRD body, `R` the attitude as a rotation matrix):
 //!
 //! - translation: `m v̇ = R (0, 0, −T) + m g e_z + D + N`, with `T = Σ Fᵢ` (row 4 of `B`,
-//!   eq. 6), `D = −k_d (v − w)` linear air drag against the wind `w`, and `N` the ground
-//!   contact force (below);
+//!   eq. 6), `D = −k_d v_a − k_q |v_a| v_a` the air drag on the air-relative velocity
+//!   `v_a = v − w` (linear: rotor drag, which grows with airspeed at a given thrust; quadratic:
+//!   body profile drag), `w` the wind (below), and `N` the ground contact force (below);
 //! - attitude: `q̇ = ½ q ⊗ (0, ω)`, the quaternion renormalised after every step;
 //! - rotation: `I ω̇ = τ − ω × I ω` (Euler's equations, the full gyroscopic coupling that
 //!   eq. (1) writes with Euler-angle rates in place of body rates), diagonal `I` from
 //!   [`Vehicle::inertia_kg_m2`], and `τ = (l B₁·F, l B₂·F, B₃·F)` from the rows of the same
 //!   allocation matrix `B` the controller uses ([`Model::b`]): τx = −y F, τy = x F per rotor,
-//!   τz = ±(d/c) F from the spin;
+//!   τz = ±(d/c) F from the spin (each rotor's drag, or reaction, torque `Q = d ω² = (d/c) F`
+//!   from the force it actually produces, so a rotor that has stopped gives neither thrust nor
+//!   torque), plus two body terms:
+//!   - the moment of the air drag about the centre of mass, `r_cp × Rᵀ D`, with `r_cp` the
+//!     centre of pressure in FRD ([`RigidBodyOptions::centre_of_pressure_frd_m`]): how wind
+//!     tilts the vehicle;
+//!   - aerodynamic rotational damping, `−D₁ ω − D₂ |ω| ω` per body axis (linear and quadratic
+//!     in the body rate; [`RigidBodyOptions::angular_damping_n_m_s_rad`],
+//!     [`RigidBodyOptions::angular_drag_n_m_s2_rad2`]): what bounds the yaw rate when the
+//!     rotors' reaction torques no longer balance;
 //! - motors (optional): `Ḟ = (F_cmd + ΔF − F) / τ_m`, a first-order lag of each rotor's force
 //!   toward the faulted command; with `τ_m = 0` the rotors produce `F_cmd + ΔF` at once.
 //!
@@ -21,6 +31,31 @@
 //! stage times, exactly as in [`crate::PaperPlant`]. The command is held over the step
 //! (zero-order hold). The rotors produce what they are asked for (no clamp at `F_max`): the
 //! controller saturates its demand and the sim link encodes forces in `[0, F_max]`.
+//!
+//! ## Wind
+//!
+//! `w(t) = w̄ + w_turb(t) + Σ w_gust(t)`, held over each step (evaluated at its start):
+//!
+//! - `w̄`, the steady wind ([`RigidBodyOptions::wind_ned_m_s`]);
+//! - `w_turb`, seeded turbulence ([`Turbulence`]): per NED axis a first-order Gauss–Markov
+//!   process with standard deviation σ and correlation time L / V, which is the Dryden
+//!   longitudinal spectrum of MIL-F-8785C / MIL-HDBK-1797, `Φ(Ω) = σ² (2L/π) / (1 + (LΩ)²)`,
+//!   with the frozen turbulence field carried past the hovering vehicle at the mean wind speed
+//!   V = max(|w̄|, 1 m/s); the lateral and vertical components use the same first-order form
+//!   (not the handbook's second-order ones). Discretised exactly:
+//!   `x_{k+1} = e^{−V dt/L} x_k + σ √(1 − e^{−2V dt/L}) n_k`, `n_k` standard normal from a
+//!   ChaCha8 stream of the given seed, `x_0` drawn from the stationary distribution;
+//! - `w_gust`, discrete 1-cosine gusts ([`Gust`]): `w = w_peak ½ (1 − cos(2π (t − t₀)/T))` for
+//!   `t ∈ [t₀, t₀ + T]`, zero outside (the rise-and-return form used for gust loads;
+//!   MIL-F-8785C's discrete gust is its rising half followed by a hold).
+//!
+//! Wind acts on the body only through `D` (and its moment `r_cp × Rᵀ D`): with zero drag
+//! coefficients the vehicle does not feel it.
+//!
+//! ## Not modelled
+//!
+//! Rotor inertia (the gyroscopic torque of the spinning rotors and the reaction to their
+//! acceleration), blade flapping, ground effect, the change of thrust with inflow.
 //!
 //! ## Ground contact
 //!
@@ -42,6 +77,9 @@ use crate::{FaultSchedule, Plant, StepClock, Truth};
 use dobc::kinematics::RigidState;
 use dobc::{Mat4, Model, Vec4, Vehicle, VehicleError};
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
 use std::fmt;
 
 /// Largest number of RK4 sub-steps per [`Plant::step`] used to resolve a fast motor lag.
@@ -59,8 +97,61 @@ pub struct RigidBodyOptions {
     pub ground_contact: bool,
     /// Steady wind, NED \[m/s\].
     pub wind_ned_m_s: Vector3<f64>,
-    /// Linear translational drag \[N per m/s of air-relative velocity\]; 0 = none.
+    /// Linear translational drag `k_d` \[N per m/s of air-relative velocity\]; 0 = none.
     pub linear_drag_n_s_m: f64,
+    /// Quadratic translational drag `k_q` \[N per (m/s)² of air-relative speed\]: the drag is
+    /// `−k_q |v_a| v_a` (`½ ρ C_D A` of the body); 0 = none.
+    pub quadratic_drag_n_s2_m2: f64,
+    /// Where the air drag acts, relative to the centre of mass, FRD \[m\]: its moment is
+    /// `r_cp × Rᵀ D`. Zero: drag exerts no moment.
+    pub centre_of_pressure_frd_m: Vector3<f64>,
+    /// Linear rotational damping `D₁` per body axis (x, y, z) \[N m per rad/s\].
+    pub angular_damping_n_m_s_rad: Vector3<f64>,
+    /// Quadratic rotational drag `D₂` per body axis (x, y, z) \[N m per (rad/s)²\].
+    pub angular_drag_n_m_s2_rad2: Vector3<f64>,
+    /// Seeded turbulence on top of the steady wind; `None` = none.
+    pub turbulence: Option<Turbulence>,
+    /// Discrete 1-cosine gusts (up to [`MAX_GUSTS`]); unused slots `None`.
+    pub gusts: [Option<Gust>; MAX_GUSTS],
+}
+
+/// Largest number of discrete gusts a rigid body holds (fixed, so the options stay `Copy`).
+pub const MAX_GUSTS: usize = 8;
+
+/// Turbulence: per NED axis a first-order Dryden (Gauss–Markov) process, see the
+/// [module docs](self#wind).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Turbulence {
+    /// Standard deviation σ per NED axis \[m/s\] (≥ 0).
+    pub std_ned_m_s: Vector3<f64>,
+    /// Scale length L per NED axis \[m\] (> 0); MIL-F-8785C at low altitude uses
+    /// L = h / (0.177 + 0.000823 h)^1.2 ft, a few tens of metres near the ground.
+    pub length_ned_m: Vector3<f64>,
+    /// Seed of its random stream.
+    pub seed: u64,
+}
+
+/// A discrete 1-cosine gust, see the [module docs](self#wind).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gust {
+    /// Onset \[s\].
+    pub start_s: f64,
+    /// Length T \[s\] (> 0): the gust peaks at `start_s + T/2` and is gone at `start_s + T`.
+    pub duration_s: f64,
+    /// Wind added at the peak, NED \[m/s\].
+    pub peak_ned_m_s: Vector3<f64>,
+}
+
+impl Gust {
+    /// The gust's wind at `t_s` \[m/s, NED\].
+    pub fn wind_ned_m_s(&self, t_s: f64) -> Vector3<f64> {
+        let since = t_s - self.start_s;
+        if since <= 0.0 || since >= self.duration_s {
+            return Vector3::zeros();
+        }
+        let phase = 2.0 * std::f64::consts::PI * since / self.duration_s;
+        self.peak_ned_m_s * (0.5 * (1.0 - phase.cos()))
+    }
 }
 
 impl Default for RigidBodyOptions {
@@ -70,6 +161,12 @@ impl Default for RigidBodyOptions {
             ground_contact: true,
             wind_ned_m_s: Vector3::zeros(),
             linear_drag_n_s_m: 0.0,
+            quadratic_drag_n_s2_m2: 0.0,
+            centre_of_pressure_frd_m: Vector3::zeros(),
+            angular_damping_n_m_s_rad: Vector3::zeros(),
+            angular_drag_n_m_s2_rad2: Vector3::zeros(),
+            turbulence: None,
+            gusts: [None; MAX_GUSTS],
         }
     }
 }
@@ -77,13 +174,66 @@ impl Default for RigidBodyOptions {
 impl RigidBodyOptions {
     /// Checks that every option is finite and the lag and drag are ≥ 0.
     pub fn validate(&self) -> Result<(), RigidBodyError> {
+        let [d1x, d1y, d1z] = self.angular_damping_n_m_s_rad.into();
+        let [d2x, d2y, d2z] = self.angular_drag_n_m_s2_rad2.into();
         let nonneg = [
             ("motor_time_constant_s", self.motor_time_constant_s),
             ("linear_drag_n_s_m", self.linear_drag_n_s_m),
+            ("quadratic_drag_n_s2_m2", self.quadratic_drag_n_s2_m2),
+            ("angular_damping_n_m_s_rad[0]", d1x),
+            ("angular_damping_n_m_s_rad[1]", d1y),
+            ("angular_damping_n_m_s_rad[2]", d1z),
+            ("angular_drag_n_m_s2_rad2[0]", d2x),
+            ("angular_drag_n_m_s2_rad2[1]", d2y),
+            ("angular_drag_n_m_s2_rad2[2]", d2z),
         ];
         for (name, value) in nonneg {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(RigidBodyError::Option { name, value });
+            }
+        }
+        for (i, r) in self.centre_of_pressure_frd_m.iter().enumerate() {
+            if !r.is_finite() {
+                return Err(RigidBodyError::Option {
+                    name: [
+                        "centre_of_pressure_frd_m[0]",
+                        "centre_of_pressure_frd_m[1]",
+                        "centre_of_pressure_frd_m[2]",
+                    ][i],
+                    value: *r,
+                });
+            }
+        }
+        if let Some(t) = &self.turbulence {
+            for k in 0..3 {
+                let sd = t.std_ned_m_s[k];
+                if !(sd.is_finite() && sd >= 0.0) {
+                    return Err(RigidBodyError::Option {
+                        name: "turbulence.std_ned_m_s",
+                        value: sd,
+                    });
+                }
+                let l = t.length_ned_m[k];
+                if !(l.is_finite() && l > 0.0) {
+                    return Err(RigidBodyError::Option {
+                        name: "turbulence.length_ned_m",
+                        value: l,
+                    });
+                }
+            }
+        }
+        for g in self.gusts.iter().flatten() {
+            if !(g.start_s.is_finite() && g.duration_s.is_finite() && g.duration_s > 0.0) {
+                return Err(RigidBodyError::Option {
+                    name: "gust.duration_s",
+                    value: g.duration_s,
+                });
+            }
+            if let Some(v) = g.peak_ned_m_s.iter().find(|v| !v.is_finite()) {
+                return Err(RigidBodyError::Option {
+                    name: "gust.peak_ned_m_s",
+                    value: *v,
+                });
             }
         }
         for (i, w) in self.wind_ned_m_s.iter().enumerate() {
@@ -116,7 +266,7 @@ impl fmt::Display for RigidBodyError {
             RigidBodyError::Option { name, value } => {
                 write!(
                     f,
-                    "rigid body option {name} must be finite (and ≥ 0 for lag and drag), got {value}"
+                    "rigid body option {name} must be finite (≥ 0 for lag, drag, damping and turbulence σ; > 0 for lengths and durations), got {value}"
                 )
             }
             RigidBodyError::InitialState => write!(f, "rigid body initial state is not finite"),
@@ -171,6 +321,11 @@ pub struct RigidBody {
     force_cmd_n: Vec4,
     on_ground: bool,
     specific_force_frd_m_s2: Vector3<f64>,
+    /// The wind over the current step, NED \[m/s\] (steady + turbulence + gusts).
+    wind_now_ned_m_s: Vector3<f64>,
+    /// Turbulence state per NED axis \[m/s\] and its random stream.
+    turbulence_ned_m_s: Vector3<f64>,
+    rng: ChaCha8Rng,
 }
 
 impl RigidBody {
@@ -226,7 +381,18 @@ impl RigidBody {
             force_cmd_n: hover,
             on_ground: false,
             specific_force_frd_m_s2: Vector3::zeros(),
+            wind_now_ned_m_s: options.wind_ned_m_s,
+            turbulence_ned_m_s: Vector3::zeros(),
+            rng: ChaCha8Rng::seed_from_u64(options.turbulence.map_or(0, |t| t.seed)),
         };
+        if let Some(t) = options.turbulence {
+            // Start in the stationary distribution, so the statistics hold from t = 0.
+            for k in 0..3 {
+                let n: f64 = rb.rng.sample(StandardNormal);
+                rb.turbulence_ned_m_s[k] = t.std_ned_m_s[k] * n;
+            }
+        }
+        rb.wind_now_ned_m_s = rb.wind_at(0.0);
         rb.update_outputs();
         Ok(rb)
     }
@@ -251,7 +417,42 @@ impl RigidBody {
     pub fn set_wind_ned_m_s(&mut self, wind_ned_m_s: Vector3<f64>) {
         if wind_ned_m_s.iter().all(|w| w.is_finite()) {
             self.options.wind_ned_m_s = wind_ned_m_s;
+            self.wind_now_ned_m_s = self.wind_at(self.clock.time_s());
         }
+    }
+
+    /// The wind acting over the current step, NED \[m/s\]: steady + turbulence + gusts.
+    pub fn wind_ned_m_s(&self) -> Vector3<f64> {
+        self.wind_now_ned_m_s
+    }
+
+    /// Steady wind, the current turbulence sample and the gusts at `t_s`.
+    fn wind_at(&self, t_s: f64) -> Vector3<f64> {
+        let mut w = self.options.wind_ned_m_s + self.turbulence_ned_m_s;
+        for g in self.options.gusts.iter().flatten() {
+            w += g.wind_ned_m_s(t_s);
+        }
+        w
+    }
+
+    /// Advances the turbulence over a step of `dt_s` (exact discretisation, module docs).
+    fn advance_turbulence(&mut self, dt_s: f64) {
+        let Some(t) = self.options.turbulence else {
+            return;
+        };
+        let v = self.options.wind_ned_m_s.norm().max(1.0);
+        for k in 0..3 {
+            let phi = (-v * dt_s / t.length_ned_m[k]).exp();
+            let n: f64 = self.rng.sample(StandardNormal);
+            self.turbulence_ned_m_s[k] =
+                phi * self.turbulence_ned_m_s[k] + t.std_ned_m_s[k] * (1.0 - phi * phi).sqrt() * n;
+        }
+    }
+
+    /// Air drag `D` on the vehicle at velocity `vel` in the current wind, NED \[N\].
+    fn drag_ned(&self, vel: &Vector3<f64>) -> Vector3<f64> {
+        let va = vel - self.wind_now_ned_m_s;
+        -(self.options.linear_drag_n_s_m + self.options.quadratic_drag_n_s2_m2 * va.norm()) * va
     }
 
     /// Force each rotor produces now \[N\] (after faults and motor lag).
@@ -275,7 +476,7 @@ impl RigidBody {
             0.0,
             -self.wrench_per_force.row(3).dot(&force_n.transpose()),
         );
-        let drag_ned = -self.options.linear_drag_n_s_m * (vel - self.options.wind_ned_m_s);
+        let drag_ned = self.drag_ned(vel);
         let weight_ned = Vector3::new(0.0, 0.0, self.vehicle.mass_kg * self.vehicle.gravity_m_s2);
         (rot * thrust_frd + drag_ned + weight_ned, thrust_frd)
     }
@@ -318,7 +519,17 @@ impl RigidBody {
         let rot = unit.to_rotation_matrix().into_inner();
         let (net_ned, _) = self.forces(&rot, &x.vel, &force);
         let w = self.wrench_per_force * force;
-        let torque = Vector3::new(w[0], w[1], w[2]);
+        let mut torque = Vector3::new(w[0], w[1], w[2]);
+        let o = &self.options;
+        if o.centre_of_pressure_frd_m != Vector3::zeros() {
+            torque += o
+                .centre_of_pressure_frd_m
+                .cross(&(rot.transpose() * self.drag_ned(&x.vel)));
+        }
+        torque -= o.angular_damping_n_m_s_rad.component_mul(&x.omega)
+            + o.angular_drag_n_m_s2_rad2
+                .component_mul(&x.omega.abs())
+                .component_mul(&x.omega);
         let i = &self.inertia_kg_m2;
         let iw = i.component_mul(&x.omega);
         let omega_dot = (torque - x.omega.cross(&iw)).component_div(i);
@@ -358,8 +569,7 @@ impl RigidBody {
             rot.transpose() * Vector3::new(0.0, 0.0, -self.vehicle.gravity_m_s2)
         } else {
             let (_, thrust_frd) = self.forces(&rot, &s.velocity_ned_m_s, &force);
-            let drag_ned =
-                -self.options.linear_drag_n_s_m * (s.velocity_ned_m_s - self.options.wind_ned_m_s);
+            let drag_ned = self.drag_ned(&s.velocity_ned_m_s);
             (thrust_frd + rot.transpose() * drag_ned) / m
         };
     }
@@ -448,6 +658,8 @@ impl Plant for RigidBody {
             next.velocity_ned_m_s.z = next.velocity_ned_m_s.z.min(0.0);
         }
         self.clock.advance(dt_s);
+        self.advance_turbulence(dt_s);
+        self.wind_now_ned_m_s = self.wind_at(self.clock.time_s());
         self.force_cmd_n = cmd;
         if next.is_finite() && motor.iter().all(|f| f.is_finite()) {
             self.state = next;

@@ -63,6 +63,33 @@ fn plant_and_sensor_steps_do_not_allocate() {
             ground_contact: true,
             wind_ned_m_s: Vector3::new(3.0, 0.0, 0.0),
             linear_drag_n_s_m: 0.3,
+            ..RigidBodyOptions::default()
+        },
+        // Every aerodynamic term: quadratic drag and its moment, rotational damping,
+        // turbulence and a gust.
+        RigidBodyOptions {
+            ground_contact: false,
+            wind_ned_m_s: Vector3::new(8.0, 0.0, 0.0),
+            linear_drag_n_s_m: 0.3,
+            quadratic_drag_n_s2_m2: 0.02,
+            centre_of_pressure_frd_m: Vector3::new(0.0, 0.0, -0.05),
+            angular_damping_n_m_s_rad: Vector3::new(0.01, 0.01, 0.02),
+            angular_drag_n_m_s2_rad2: Vector3::new(0.0, 0.0, 0.005),
+            turbulence: Some(plant::Turbulence {
+                std_ned_m_s: Vector3::new(1.0, 1.0, 0.5),
+                length_ned_m: Vector3::new(50.0, 50.0, 20.0),
+                seed: 3,
+            }),
+            gusts: {
+                let mut g = [None; plant::MAX_GUSTS];
+                g[0] = Some(plant::Gust {
+                    start_s: 0.0,
+                    duration_s: 1.0,
+                    peak_ned_m_s: Vector3::new(4.0, 0.0, 0.0),
+                });
+                g
+            },
+            ..RigidBodyOptions::default()
         },
         // Sub-stepped lag.
         RigidBodyOptions {
@@ -107,10 +134,10 @@ fn plant_and_sensor_steps_do_not_allocate() {
         });
         assert_eq!(n, 0, "plant {i}: allocations in 1000 steps");
         assert!(flew, "plant {i} never flew");
-        // Plants 1, 3 and 4 (rigid body, ground on) rest first: the held path ran too.
+        // Plants 1, 3 and 5 (rigid body, ground on) rest first: the held path ran too.
         assert_eq!(
             rested,
-            matches!(i, 1 | 3 | 4),
+            matches!(i, 1 | 3 | 5),
             "plant {i} on_ground history"
         );
     }

@@ -91,6 +91,9 @@ pub const METRIC_PATHS: &[&str] = &[
 
 /// Which plant simulates the vehicle.
 #[derive(Debug, Clone, Copy, PartialEq)]
+// The rigid-body options (with their fixed array of gusts) are a few hundred bytes, copied once
+// per run: boxing them would buy nothing.
+#[allow(clippy::large_enum_variant)]
 pub enum PlantKind {
     /// The paper's small-angle model, eq. (1)/(7), exactly ([`plant::PaperPlant`]).
     Paper,

@@ -87,6 +87,28 @@ pub(crate) struct RawPlant {
     pub ground_contact: Option<bool>,
     pub wind_ned_m_s: Option<[f64; 3]>,
     pub linear_drag_n_s_m: Option<f64>,
+    pub quadratic_drag_n_s2_m2: Option<f64>,
+    pub centre_of_pressure_frd_m: Option<[f64; 3]>,
+    pub angular_damping_n_m_s_rad: Option<[f64; 3]>,
+    pub angular_drag_n_m_s2_rad2: Option<[f64; 3]>,
+    pub turbulence: Option<RawTurbulence>,
+    pub gust: Option<Vec<RawGust>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawTurbulence {
+    pub seed: u64,
+    pub std_ned_m_s: [f64; 3],
+    pub length_ned_m: [f64; 3],
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawGust {
+    pub start_s: f64,
+    pub duration_s: f64,
+    pub peak_ned_m_s: [f64; 3],
 }
 
 #[derive(Debug, Deserialize)]
@@ -96,6 +118,14 @@ pub(crate) struct RawController {
     pub k2: Vec<f64>,
     pub a: Vec<f64>,
     pub rate_hz: f64,
+    pub allocation: Option<RawAllocation>,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum RawAllocation {
+    Prioritized,
+    Clip,
 }
 
 #[derive(Debug, Deserialize)]

@@ -8,9 +8,10 @@ use crate::{
     Criterion, MAX_GAIN_DT, MAX_TILT_RAD, METRIC_PATHS, OutputMapping, PlantKind, RATE_HZ_RANGE,
     Scenario,
 };
-use dobc::{Gains, Law, Model, State, Vec4, Vehicle, VehicleError};
+use dobc::{Allocation, Gains, Law, Model, State, Vec4, Vehicle, VehicleError};
+use nalgebra::Vector3;
 use plant::sensors::SensorNoise;
-use plant::{FaultEvent, FaultKind, FaultSchedule, RigidBodyOptions};
+use plant::{FaultEvent, FaultKind, FaultSchedule, Gust, MAX_GUSTS, RigidBodyOptions, Turbulence};
 use toml::de::DeTable;
 
 /// Largest number of steps a scenario may ask for (10⁹: about 11.6 days at 1 kHz).
@@ -185,9 +186,9 @@ fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
     };
 
     let vehicle = vehicle(ctx, raw.vehicle)?;
-    let model = model(ctx, vehicle)?;
     let plant = plant(ctx, raw.plant)?;
-    let (gains, rate_hz, dt_s) = controller(ctx, raw.controller)?;
+    let (gains, rate_hz, dt_s, allocation) = controller(ctx, raw.controller)?;
+    let model = model(ctx, vehicle)?.with_allocation(allocation);
     let (duration_s, steps) = sim(ctx, raw.sim, rate_hz)?;
     let initial = initial(ctx, raw.initial, &plant)?;
     let reference = reference(ctx, raw.reference)?;
@@ -346,6 +347,21 @@ fn plant(ctx: &Ctx<'_>, raw: Option<RawPlant>) -> Result<PlantKind> {
                 ("ground_contact", p.ground_contact.is_some()),
                 ("wind_ned_m_s", p.wind_ned_m_s.is_some()),
                 ("linear_drag_n_s_m", p.linear_drag_n_s_m.is_some()),
+                ("quadratic_drag_n_s2_m2", p.quadratic_drag_n_s2_m2.is_some()),
+                (
+                    "centre_of_pressure_frd_m",
+                    p.centre_of_pressure_frd_m.is_some(),
+                ),
+                (
+                    "angular_damping_n_m_s_rad",
+                    p.angular_damping_n_m_s_rad.is_some(),
+                ),
+                (
+                    "angular_drag_n_m_s2_rad2",
+                    p.angular_drag_n_m_s2_rad2.is_some(),
+                ),
+                ("turbulence", p.turbulence.is_some()),
+                ("gust", p.gust.is_some()),
             ];
             if let Some((name, _)) = rigid_only.iter().find(|(_, given)| *given) {
                 return Err(ctx.err(
@@ -383,11 +399,85 @@ fn plant(ctx: &Ctx<'_>, raw: Option<RawPlant>) -> Result<PlantKind> {
                 Some(x) => ctx.nonneg("plant.linear_drag_n_s_m", x)?,
                 None => d.linear_drag_n_s_m,
             };
+            let vector = |name: &str, v: Option<[f64; 3]>, nonneg: bool| -> Result<Vector3<f64>> {
+                let mut out = Vector3::zeros();
+                if let Some(v) = v {
+                    for (k, x) in v.iter().enumerate() {
+                        let key = format!("plant.{name}[{k}]");
+                        out[k] = if nonneg {
+                            ctx.nonneg(&key, *x)?
+                        } else {
+                            ctx.finite(&key, *x)?
+                        };
+                    }
+                }
+                Ok(out)
+            };
+            let quadratic_drag_n_s2_m2 = match p.quadratic_drag_n_s2_m2 {
+                Some(x) => ctx.nonneg("plant.quadratic_drag_n_s2_m2", x)?,
+                None => d.quadratic_drag_n_s2_m2,
+            };
+            let turbulence = match p.turbulence {
+                None => None,
+                Some(t) => Some(Turbulence {
+                    seed: t.seed,
+                    std_ned_m_s: vector("turbulence.std_ned_m_s", Some(t.std_ned_m_s), true)?,
+                    length_ned_m: {
+                        let mut l = Vector3::zeros();
+                        for (k, x) in t.length_ned_m.iter().enumerate() {
+                            l[k] =
+                                ctx.positive(&format!("plant.turbulence.length_ned_m[{k}]"), *x)?;
+                        }
+                        l
+                    },
+                }),
+            };
+            let raw_gusts = p.gust.unwrap_or_default();
+            if raw_gusts.len() > MAX_GUSTS {
+                return Err(ctx.err(
+                    "plant.gust",
+                    Problem::OutOfRange,
+                    format!("at most {MAX_GUSTS} gusts, got {}", raw_gusts.len()),
+                ));
+            }
+            let mut gusts = [None; MAX_GUSTS];
+            for (i, g) in raw_gusts.iter().enumerate() {
+                let start_s = ctx.nonneg(&format!("plant.gust[{i}].start_s"), g.start_s)?;
+                let duration_s =
+                    ctx.positive(&format!("plant.gust[{i}].duration_s"), g.duration_s)?;
+                let mut peak = Vector3::zeros();
+                for (k, x) in g.peak_ned_m_s.iter().enumerate() {
+                    peak[k] = ctx.finite(&format!("plant.gust[{i}].peak_ned_m_s[{k}]"), *x)?;
+                }
+                gusts[i] = Some(Gust {
+                    start_s,
+                    duration_s,
+                    peak_ned_m_s: peak,
+                });
+            }
             Ok(PlantKind::RigidBody(RigidBodyOptions {
                 motor_time_constant_s,
                 ground_contact: p.ground_contact.unwrap_or(d.ground_contact),
                 wind_ned_m_s: wind,
                 linear_drag_n_s_m,
+                quadratic_drag_n_s2_m2,
+                centre_of_pressure_frd_m: vector(
+                    "centre_of_pressure_frd_m",
+                    p.centre_of_pressure_frd_m,
+                    false,
+                )?,
+                angular_damping_n_m_s_rad: vector(
+                    "angular_damping_n_m_s_rad",
+                    p.angular_damping_n_m_s_rad,
+                    true,
+                )?,
+                angular_drag_n_m_s2_rad2: vector(
+                    "angular_drag_n_m_s2_rad2",
+                    p.angular_drag_n_m_s2_rad2,
+                    true,
+                )?,
+                turbulence,
+                gusts,
             }))
         }
     }
@@ -412,7 +502,7 @@ fn gain_vector(ctx: &Ctx<'_>, name: &str, values: &[f64]) -> Result<Vec4> {
     Ok(v)
 }
 
-fn controller(ctx: &Ctx<'_>, raw: Option<RawController>) -> Result<(Gains, f64, f64)> {
+fn controller(ctx: &Ctx<'_>, raw: Option<RawController>) -> Result<(Gains, f64, f64, Allocation)> {
     let c = raw.ok_or_else(|| {
         ctx.missing(
             "controller",
@@ -450,7 +540,11 @@ fn controller(ctx: &Ctx<'_>, raw: Option<RawController>) -> Result<(Gains, f64, 
             }
         }
     }
-    Ok((gains, rate_hz, dt_s))
+    let allocation = match c.allocation {
+        None | Some(RawAllocation::Prioritized) => Allocation::Prioritized,
+        Some(RawAllocation::Clip) => Allocation::Clip,
+    };
+    Ok((gains, rate_hz, dt_s, allocation))
 }
 
 fn sim(ctx: &Ctx<'_>, raw: Option<RawSim>, rate_hz: f64) -> Result<(f64, u64)> {

@@ -144,6 +144,7 @@ fn plant_rigid_body_options_and_their_defaults() {
             ground_contact: false,
             wind_ned_m_s: Vector3::new(1.0, -2.0, 0.5),
             linear_drag_n_s_m: 0.1,
+            ..RigidBodyOptions::default()
         })
     );
     assert_eq!(parse(MINIMAL).plant, PlantKind::Paper);
