@@ -8,8 +8,11 @@
 //!
 //! Per motor, with `loss = −ΔF̂ᵢ` low-passed at `FD_LPF_HZ`:
 //!
-//! - **detected** when `loss > max(FD_LOSS_FRAC · m g/4, FD_LOSS_MIN_N)` has held for
-//!   `FD_TRIG_S`;
+//! - **detected** when its *isolated* loss, `loss − max |loss_j|` over the other motors not
+//!   already flagged, exceeds `max(FD_LOSS_FRAC · m g/4, FD_LOSS_MIN_N)` for `FD_TRIG_S`
+//!   (a motor fault moves its own estimate; wind moves several at once, as a pair of
+//!   opposite sign from a drag moment or all four alike from a vertical gust, and this margin
+//!   keeps that from reading as a motor: `docs/fault-detection.md`, "Wind");
 //! - **cleared** when `loss < FD_CLEAR_FRAC · that level` has held for `FD_CLEAR_S`;
 //! - while flagged, a **changed** report follows when the estimate has moved by more than 15 %
 //!   (and a quarter of the trigger level) since the last report, at most every 0.5 s, so the
@@ -248,7 +251,18 @@ impl FaultDetector {
         for i in 0..4 {
             let raw = -df_hat_n[i];
             self.loss_n[i] += alpha * (raw - self.loss_n[i]);
+        }
+        for i in 0..4 {
             let loss = self.loss_n[i];
+            // Isolation margin: what a loss on motor i alone explains is its excess over the
+            // largest estimate (either sign) of the other motors not already flagged. A motor
+            // fault moves one estimate; an external wrench (wind drag and its moment, a vertical
+            // gust) moves several together, in pairs of opposite sign or all alike.
+            let others = (0..4)
+                .filter(|&j| j != i && !self.flagged[j])
+                .map(|j| self.loss_n[j].abs())
+                .fold(0.0, f64::max);
+            let isolated = loss - others;
             let cmd = force_cmd_n[i];
             let base = if cmd.is_finite() && cmd > 0.1 * p.hover_force_n {
                 cmd
@@ -257,7 +271,7 @@ impl FaultDetector {
             };
             let frac = loss / base;
             if !self.flagged[i] {
-                if loss > p.trigger_n {
+                if isolated > p.trigger_n {
                     let since = *self.above_since_s[i].get_or_insert(time_s);
                     if time_s - since >= p.trigger_s - 1e-9 {
                         self.flagged[i] = true;
