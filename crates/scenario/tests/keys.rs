@@ -394,3 +394,32 @@ fn metric_paths_cover_the_run_object_of_the_contract() {
         assert!(paths.contains(&p), "{p}");
     }
 }
+
+#[test]
+fn air_and_allocation_keys_reach_the_plant_and_the_model() {
+    let s = parse(&MINIMAL.replace(
+        "model = \"paper\"",
+        "model = \"rigid_body\"\nquadratic_drag_n_s2_m2 = 0.02\n\
+         centre_of_pressure_frd_m = [0.0, 0.0, -0.03]\n\
+         angular_damping_n_m_s_rad = [0.01, 0.02, 0.03]\n\
+         angular_drag_n_m_s2_rad2 = [0.0, 0.0, 0.005]\n\
+         turbulence = { seed = 8, std_ned_m_s = [1.5, 1.5, 0.8], length_ned_m = [36.0, 36.0, 5.0] }\n\
+         gust = [{ start_s = 11.0, duration_s = 2.0, peak_ned_m_s = [4.0, 0.0, -1.0] }]",
+    ));
+    let PlantKind::RigidBody(o) = s.plant else {
+        panic!("rigid body expected")
+    };
+    assert_eq!(o.quadratic_drag_n_s2_m2, 0.02);
+    assert_eq!(o.centre_of_pressure_frd_m, Vector3::new(0.0, 0.0, -0.03));
+    assert_eq!(o.angular_damping_n_m_s_rad, Vector3::new(0.01, 0.02, 0.03));
+    assert_eq!(o.angular_drag_n_m_s2_rad2, Vector3::new(0.0, 0.0, 0.005));
+    let t = o.turbulence.unwrap();
+    assert_eq!((t.seed, t.std_ned_m_s.z, t.length_ned_m.x), (8, 0.8, 36.0));
+    let g = o.gusts[0].unwrap();
+    assert_eq!((g.start_s, g.duration_s), (11.0, 2.0));
+    assert_eq!(g.peak_ned_m_s, Vector3::new(4.0, 0.0, -1.0));
+    assert!(o.gusts[1].is_none());
+    assert_eq!(s.model.allocation(), dobc::Allocation::Prioritized);
+    let clip = parse(&MINIMAL.replace("rate_hz = 1000", "rate_hz = 1000\nallocation = \"clip\""));
+    assert_eq!(clip.model.allocation(), dobc::Allocation::Clip);
+}

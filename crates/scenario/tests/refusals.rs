@@ -593,3 +593,74 @@ fn validation_errors_carry_the_line_of_the_key() {
         "{err}"
     );
 }
+
+/// The air and allocation keys: each bad value is refused naming its key.
+#[test]
+fn bad_wind_damping_and_allocation_keys_are_refused() {
+    let rigid = |extra: &str| {
+        MINIMAL.replace(
+            "model = \"paper\"",
+            &format!("model = \"rigid_body\"\nground_contact = false\n{extra}"),
+        )
+    };
+    refuse(
+        &rigid("angular_damping_n_m_s_rad = [0.0, 0.0, -0.1]"),
+        "plant.angular_damping_n_m_s_rad[2]",
+        Problem::OutOfRange,
+        &["≥ 0"],
+    );
+    refuse(
+        &rigid("quadratic_drag_n_s2_m2 = -1.0"),
+        "plant.quadratic_drag_n_s2_m2",
+        Problem::OutOfRange,
+        &["≥ 0"],
+    );
+    refuse(
+        &rigid(
+            "turbulence = { seed = 1, std_ned_m_s = [1.0, 1.0, 1.0], length_ned_m = [30.0, 0.0, 5.0] }",
+        ),
+        "plant.turbulence.length_ned_m[1]",
+        Problem::OutOfRange,
+        &["> 0"],
+    );
+    refuse(
+        &rigid(
+            "turbulence = { seed = 1, std_ned_m_s = [1.0, -1.0, 1.0], length_ned_m = [30.0, 30.0, 5.0] }",
+        ),
+        "plant.turbulence.std_ned_m_s[1]",
+        Problem::OutOfRange,
+        &["≥ 0"],
+    );
+    refuse(
+        &rigid("gust = [{ start_s = 1.0, duration_s = 0.0, peak_ned_m_s = [4.0, 0.0, 0.0] }]"),
+        "plant.gust[0].duration_s",
+        Problem::OutOfRange,
+        &["> 0"],
+    );
+    let nine = ["{ start_s = 1.0, duration_s = 1.0, peak_ned_m_s = [1.0, 0.0, 0.0] }"; 9];
+    refuse(
+        &rigid(&format!("gust = [{}]", nine.join(", "))),
+        "plant.gust",
+        Problem::OutOfRange,
+        &["at most 8"],
+    );
+    // Air on the paper's model, which has none.
+    refuse(
+        &MINIMAL.replace(
+            "model = \"paper\"",
+            "model = \"paper\"\nturbulence = { seed = 1, std_ned_m_s = [1.0, 1.0, 1.0], length_ned_m = [30.0, 30.0, 5.0] }",
+        ),
+        "plant.turbulence",
+        Problem::UnknownKey,
+        &["rigid_body"],
+    );
+    refuse(
+        &MINIMAL.replace(
+            "rate_hz = 1000",
+            "rate_hz = 1000\nallocation = \"sequential\"",
+        ),
+        "controller.allocation",
+        Problem::UnknownValue,
+        &["`prioritized`", "`clip`"],
+    );
+}
