@@ -37,10 +37,14 @@ fn every_file_in_scenarios_loads_and_is_named_after_its_file() {
         names,
         [
             "abrupt-fault",
+            "gusty",
+            "gusty-loss",
             "lost-rotor",
             "noisy",
             "paper",
             "saturation",
+            "saturation-tw1.4",
+            "saturation-tw1.6",
             "x-frame"
         ]
     );
@@ -162,4 +166,51 @@ fn every_file_builds_its_plant_at_its_initial_state() {
         );
         assert_eq!(p.faults(), &s.faults, "{name}");
     }
+}
+
+#[test]
+fn saturation_tw_files_are_the_48_percent_loss_at_less_thrust_with_the_prioritized_allocation() {
+    for (name, tw) in [("saturation-tw1.6", 1.6), ("saturation-tw1.4", 1.4)] {
+        let s = load(name);
+        let v = s.vehicle;
+        let ratio = 4.0 * v.force_max_n / (v.mass_kg * v.gravity_m_s2);
+        assert!(
+            (ratio - tw).abs() < 1e-4,
+            "{name}: thrust-to-weight {ratio}"
+        );
+        assert_eq!(s.model.allocation(), dobc::Allocation::Prioritized);
+        let [e] = s.faults.events() else {
+            panic!("one fault expected")
+        };
+        assert_eq!((e.motor, e.start_s), (0, 10.0));
+        assert_eq!(e.kind, FaultKind::Partial { fraction: 0.48 });
+        // No yaw-balanced hover: motor 1 would need F_H / 0.52 > F_max.
+        assert!(v.hover_force_n() / 0.52 > v.force_max_n);
+    }
+}
+
+#[test]
+fn gusty_files_blow_8_m_s_with_gusts_to_12_and_only_gusty_loss_has_a_fault() {
+    for name in ["gusty", "gusty-loss"] {
+        let s = load(name);
+        let PlantKind::RigidBody(o) = s.plant else {
+            panic!("{name}: rigid body expected")
+        };
+        assert_eq!(o.wind_ned_m_s.norm(), 8.0);
+        assert!(o.turbulence.is_some() && o.linear_drag_n_s_m > 0.0);
+        // The strongest gust blows along the mean wind: 8 + 4 m/s at its peak.
+        let peak = o
+            .gusts
+            .iter()
+            .flatten()
+            .map(|g| (o.wind_ned_m_s + g.peak_ned_m_s).norm())
+            .fold(0.0, f64::max);
+        assert_eq!(peak, 12.0, "{name}: gusts to {peak} m/s");
+    }
+    assert!(load("gusty").faults.events().is_empty());
+    let [e] = load("gusty-loss").faults.events().to_vec()[..] else {
+        panic!("one fault expected")
+    };
+    assert_eq!((e.motor, e.start_s, e.ramp_s), (2, 12.0, 0.0));
+    assert_eq!(e.kind, FaultKind::Partial { fraction: 0.2 });
 }
