@@ -128,6 +128,13 @@ pub(crate) fn allocate(
     demand_n: &Vec4,
     force_max_n: f64,
 ) -> AllocationResult {
+    // The common case, every rotor inside: nothing to compute.
+    if demand_n.iter().all(|&f| (0.0..=force_max_n).contains(&f)) {
+        return AllocationResult {
+            force_n: *demand_n,
+            ..AllocationResult::default()
+        };
+    }
     let (clipped, saturated) = crate::saturate(demand_n, force_max_n);
     let exact = AllocationResult {
         force_n: *demand_n,
