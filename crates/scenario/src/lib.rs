@@ -139,6 +139,9 @@ pub const DEFAULT_LEG_ACCEL_MAX_M_S2: f64 = 2.0;
 
 /// Which plant simulates the vehicle.
 #[derive(Debug, Clone, Copy, PartialEq)]
+// The rigid-body options (with their fixed array of gusts) are a few hundred bytes, copied once
+// per run: boxing them would buy nothing.
+#[allow(clippy::large_enum_variant)]
 pub enum PlantKind {
     /// The paper's small-angle model, eq. (1)/(7), exactly ([`plant::PaperPlant`]).
     Paper,
