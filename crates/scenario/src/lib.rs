@@ -15,16 +15,24 @@
 //! allocate.
 
 mod error;
+mod overrides;
 mod raw;
 mod trajectory;
 mod validate;
 
 pub use error::{Location, Problem, ScenarioError};
+pub use overrides::{OverrideError, get_key, set_key};
 pub use trajectory::{Harmonic, SmoothStep, Term, Trajectory};
 
 use dobc::{Gains, Law, Model, State, Vehicle};
 use plant::sensors::SensorNoise;
 use plant::{FaultSchedule, PaperPlant, Plant, RigidBody, RigidBodyOptions};
+
+/// A scenario table as TOML text that parses back to the same table, every float to the bit
+/// (the text `sil sweep --emit` writes and [`Scenario::from_table`] validates).
+pub fn to_toml_text(table: &toml::Table) -> Result<String, String> {
+    toml::to_string(table).map_err(|e| e.to_string())
+}
 
 /// The origin string of [`Scenario::paper`].
 pub const EMBEDDED_PAPER_ORIGIN: &str = "<embedded paper scenario>";
@@ -182,6 +190,9 @@ pub struct Scenario {
     pub vehicle: Vehicle,
     /// The model built from it (B, B⁻¹ of eq. 6).
     pub model: Model,
+    /// The model of the vehicle the plant simulates: [`Scenario::model`] with the
+    /// `[plant.vehicle]` overrides (plant/controller mismatch); equal to `model` without them.
+    pub plant_model: Model,
     /// The plant (`[plant]`).
     pub plant: PlantKind,
     /// K1, K2, A (`[controller]`).
@@ -217,6 +228,19 @@ impl Scenario {
         validate::parse(text, origin)
     }
 
+    /// Validates a scenario held as a TOML table (a file's parsed text with keys changed by
+    /// [`set_key`], say). The table is written out as TOML and parsed like a file, so the
+    /// result and its errors are those of [`Scenario::from_toml_str`] on [`to_toml_text`]'s
+    /// text (line numbers refer to that text).
+    pub fn from_table(table: &toml::Table, origin: &str) -> Result<Scenario, ScenarioError> {
+        let text = to_toml_text(table).map_err(|reason| ScenarioError::Syntax {
+            origin: origin.to_owned(),
+            reason,
+            location: None,
+        })?;
+        Self::from_toml_str(&text, origin)
+    }
+
     /// Reads and validates the scenario file at `path`.
     pub fn load(path: &std::path::Path) -> Result<Scenario, ScenarioError> {
         let origin = path.display().to_string();
@@ -243,7 +267,7 @@ impl Scenario {
     pub fn build_plant(&self) -> Box<dyn Plant + Send> {
         match self.plant {
             PlantKind::Paper => Box::new(PaperPlant::new(
-                self.model,
+                self.plant_model,
                 self.initial,
                 self.faults.clone(),
             )),
@@ -251,7 +275,7 @@ impl Scenario {
                 let initial = dobc::kinematics::rigid_state(&self.initial, [0.0, 0.0], [0.0, 0.0]);
                 // The vehicle, options and state were validated on load, so `new` cannot panic.
                 Box::new(RigidBody::new(
-                    self.vehicle,
+                    *self.plant_model.vehicle(),
                     initial,
                     self.faults.clone(),
                     options,

@@ -87,6 +87,17 @@ pub(crate) struct RawPlant {
     pub ground_contact: Option<bool>,
     pub wind_ned_m_s: Option<[f64; 3]>,
     pub linear_drag_n_s_m: Option<f64>,
+    pub vehicle: Option<RawPlantVehicle>,
+}
+
+/// `[plant.vehicle]`: the simulated vehicle where it differs from `[vehicle]` (model mismatch).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawPlantVehicle {
+    pub mass_kg: Option<f64>,
+    pub inertia_kg_m2: Option<[f64; 3]>,
+    pub drag_coeff_n_m_s2: Option<f64>,
+    pub thrust_coeff_n_s2: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -186,6 +186,8 @@ fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
 
     let vehicle = vehicle(ctx, raw.vehicle)?;
     let model = model(ctx, vehicle)?;
+    let plant_vehicle_raw = raw.plant.as_ref().and_then(|p| p.vehicle.as_ref());
+    let plant_model = plant_model(ctx, &model, plant_vehicle_raw)?;
     let plant = plant(ctx, raw.plant)?;
     let (gains, rate_hz, dt_s) = controller(ctx, raw.controller)?;
     let (duration_s, steps) = sim(ctx, raw.sim, rate_hz)?;
@@ -201,6 +203,7 @@ fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
         origin: ctx.origin.to_owned(),
         vehicle,
         model,
+        plant_model,
         plant,
         gains,
         rate_hz,
@@ -391,6 +394,44 @@ fn plant(ctx: &Ctx<'_>, raw: Option<RawPlant>) -> Result<PlantKind> {
             }))
         }
     }
+}
+
+/// The model of the simulated vehicle: `model` with the `[plant.vehicle]` overrides, if any.
+fn plant_model(ctx: &Ctx<'_>, model: &Model, raw: Option<&RawPlantVehicle>) -> Result<Model> {
+    let Some(v) = raw else {
+        return Ok(*model);
+    };
+    let mut vehicle = *model.vehicle();
+    let scalar = |name: &str, given: Option<f64>, base: f64| -> Result<f64> {
+        given.map_or(Ok(base), |x| {
+            ctx.positive(&format!("plant.vehicle.{name}"), x)
+        })
+    };
+    vehicle.mass_kg = scalar("mass_kg", v.mass_kg, vehicle.mass_kg)?;
+    vehicle.drag_coeff_n_m_s2 = scalar(
+        "drag_coeff_n_m_s2",
+        v.drag_coeff_n_m_s2,
+        vehicle.drag_coeff_n_m_s2,
+    )?;
+    vehicle.thrust_coeff_n_s2 = scalar(
+        "thrust_coeff_n_s2",
+        v.thrust_coeff_n_s2,
+        vehicle.thrust_coeff_n_s2,
+    )?;
+    if let Some(i) = v.inertia_kg_m2 {
+        for (k, x) in i.iter().enumerate() {
+            ctx.positive(&format!("plant.vehicle.inertia_kg_m2[{k}]"), *x)?;
+        }
+        vehicle.inertia_kg_m2 = i;
+    }
+    Model::new(vehicle).map_err(|e| {
+        let key = match &e {
+            VehicleError::NotPositive { name, .. } => format!("plant.vehicle.{name}"),
+            VehicleError::CannotHover { .. } => "plant.vehicle.mass_kg".to_owned(),
+            _ => "plant.vehicle".to_owned(),
+        };
+        ctx.err(&key, Problem::OutOfRange, e.to_string())
+    })
 }
 
 fn gain_vector(ctx: &Ctx<'_>, name: &str, values: &[f64]) -> Result<Vec4> {
