@@ -11,6 +11,7 @@
 //! - [`batch`]: the `sil batch` subcommand.
 //! - [`run`]: the `sil run` subcommand (plant-sim + autopilot as two processes).
 //! - [`up`]: the `sil up` subcommand (the vehicle for ground stations, until Ctrl-C).
+//! - [`sweep`]: the `sil sweep` subcommand (fault-tolerance campaigns, sharded or not).
 
 pub mod batch;
 pub mod closed_loop;
@@ -20,6 +21,7 @@ pub mod record;
 pub mod report;
 pub mod run;
 pub mod steps_csv;
+pub mod sweep;
 pub mod up;
 
 pub use closed_loop::{ClosedLoop, run_in_process, simulate};

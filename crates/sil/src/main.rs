@@ -41,6 +41,11 @@ enum Command {
     /// lockstep paced at real time (--speed X), GCS links to udp 14550 and 14540 (--gcs URL),
     /// until Ctrl-C. See docs/ground-station.md.
     Up(sil::up::UpArgs),
+    /// Fly a campaign: many samples of a scenario with random faults and model errors, both
+    /// controllers, on every core (or one --shard K/N of it); write samples.parquet,
+    /// summary.json and figures into --out. `sil sweep merge DIR` joins shards. See
+    /// docs/campaigns.md.
+    Sweep(sil::sweep::SweepArgs),
 }
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
@@ -48,6 +53,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Some(Command::Batch(args)) => sil::batch::main(&args),
         Some(Command::Run(args)) => sil::run::main(&args),
         Some(Command::Up(args)) => sil::up::main(&args),
+        Some(Command::Sweep(args)) => sil::sweep::main(&args),
         None => {
             let scenario = Scenario::paper();
             tracing::info!(

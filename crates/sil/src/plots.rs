@@ -11,7 +11,7 @@ use plotters::style::FontStyle;
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
@@ -22,7 +22,7 @@ const MAX_POINTS: usize = 5000;
 const WIDTH_PX: u32 = 1600;
 const HEIGHT_PX: u32 = 1100;
 
-fn register_font() {
+pub(crate) fn register_font() {
     REGISTER.call_once(|| {
         // The embedded file is a valid TrueType font; a failure here would mean a broken build.
         if plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_err() {
