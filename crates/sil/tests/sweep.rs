@@ -414,14 +414,8 @@ fn shard_indices_come_from_the_flag_or_the_array_job() {
         parse_shard("4", env(&[("SLURM_ARRAY_TASK_ID", "3")])).unwrap(),
         (3, 4)
     );
-    assert_eq!(
-        parse_shard(
-            "4",
-            env(&[("SLURM_ARRAY_TASK_ID", "5"), ("SLURM_ARRAY_TASK_MIN", "4")])
-        )
-        .unwrap(),
-        (1, 4)
-    );
+    // Arrays count from 0: a task id past the count is refused, not wrapped.
+    assert!(parse_shard("4", env(&[("SLURM_ARRAY_TASK_ID", "4")])).is_err());
     assert_eq!(
         parse_shard("4", env(&[("JOB_COMPLETION_INDEX", "0")])).unwrap(),
         (0, 4)

@@ -62,8 +62,7 @@ pub struct SweepArgs {
     #[arg(long, value_name = "I", conflicts_with = "shard")]
     pub emit: Option<u64>,
     /// Fly shard K of N (K from 0) into DIR/shard-K-of-N.parquet. With N alone, K is read from
-    /// SLURM_ARRAY_TASK_ID (less SLURM_ARRAY_TASK_MIN), JOB_COMPLETION_INDEX or
-    /// AWS_BATCH_JOB_ARRAY_INDEX.
+    /// SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX or AWS_BATCH_JOB_ARRAY_INDEX (arrays from 0).
     #[arg(long, value_name = "K/N")]
     pub shard: Option<String>,
     /// Worker threads (default: the CPUs this process may run on).
@@ -113,19 +112,10 @@ pub fn parse_shard(spec: &str, env: impl Fn(&str) -> Option<String>) -> anyhow::
                         "--shard {spec}: no shard index given and none of {INDEX_VARS:?} is set"
                     )
                 })?;
-            let mut k: u64 = value
+            let k: u64 = value
                 .trim()
                 .parse()
                 .map_err(|_| anyhow!("{var}={value} is not a shard index"))?;
-            if var == "SLURM_ARRAY_TASK_ID" {
-                if let Some(min) =
-                    env("SLURM_ARRAY_TASK_MIN").and_then(|m| m.trim().parse::<u64>().ok())
-                {
-                    k = k.checked_sub(min).ok_or_else(|| {
-                        anyhow!("SLURM_ARRAY_TASK_ID {k} < SLURM_ARRAY_TASK_MIN {min}")
-                    })?;
-                }
-            }
             (k, n)
         }
     };
