@@ -52,7 +52,8 @@ pub struct SweepArgs {
     #[arg(required = true)]
     pub campaign: Option<PathBuf>,
     /// Output directory (created if needed): samples.parquet, summary.json, figures, worst/.
-    #[arg(long, value_name = "DIR", required = true)]
+    /// Default: out/<campaign name>.
+    #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Fly only sample I, as `sil batch` flies a scenario: full report into DIR/sample-I/.
     #[arg(long, value_name = "I", conflicts_with_all = ["emit", "shard"])]
@@ -225,7 +226,7 @@ pub fn write_outputs(dir: &Path, campaign: &Campaign) -> anyhow::Result<Value> {
     std::fs::write(dir.join(SUMMARY_FILE), text + "\n")?;
 
     // Figures.
-    let influence = summary::influence(&t, campaign)?;
+    let (_, influence) = summary::influence(&t, campaign)?;
     let valid = t.bools("valid")?;
     let numeric: Vec<&String> = influence.iter().map(|(c, _)| c).collect();
     if let Some(xcol) = numeric.first() {
@@ -381,10 +382,14 @@ pub fn main(args: &SweepArgs) -> anyhow::Result<ExitCode> {
     if let Some(SweepCommand::Merge { dir }) = &args.command {
         return merge(dir);
     }
-    let (Some(path), Some(out)) = (&args.campaign, &args.out) else {
-        bail!("sil sweep needs a campaign file and --out DIR (or `sil sweep merge DIR`)");
+    let Some(path) = &args.campaign else {
+        bail!("sil sweep needs a campaign file (or `sil sweep merge DIR`)");
     };
     let campaign = Campaign::load(path).context("refused campaign")?;
+    let out = &args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("out").join(&campaign.name));
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     if let Some(i) = args.emit {
         let p = emit(&campaign, i, out)?;

@@ -81,8 +81,9 @@ fn correlation(x: &[Option<f64>], y: &[f64]) -> f64 {
 
 /// The numeric sampled columns ranked by |correlation| with failing (summed over controllers;
 /// with no failure or no success anywhere, with the worst-sample metric instead): the
-/// influence the pass/fail plot is drawn over. Returns (column, correlation) best first.
-pub fn influence(t: &TableReader, c: &Campaign) -> anyhow::Result<Vec<(String, f64)>> {
+/// influence the pass/fail plot is drawn over. Returns what was correlated with and
+/// (column, correlation) best first.
+pub fn influence(t: &TableReader, c: &Campaign) -> anyhow::Result<(String, Vec<(String, f64)>)> {
     let valid = t.bools("valid")?;
     let mut fails = vec![0.0; valid.len()];
     for law in 0..LAWS.len() {
@@ -97,6 +98,11 @@ pub fn influence(t: &TableReader, c: &Campaign) -> anyhow::Result<Vec<(String, f
     }
     let finite: Vec<f64> = fails.iter().copied().filter(|f| f.is_finite()).collect();
     let varies = finite.iter().any(|f| *f != finite[0]);
+    let against = if varies {
+        "failures".to_owned()
+    } else {
+        c.worst_metric.clone()
+    };
     let target = if varies {
         fails
     } else {
@@ -116,7 +122,7 @@ pub fn influence(t: &TableReader, c: &Campaign) -> anyhow::Result<Vec<(String, f
         let key = |r: f64| if r.is_finite() { r.abs() } else { -1.0 };
         key(b.1).total_cmp(&key(a.1))
     });
-    Ok(out)
+    Ok((against, out))
 }
 
 /// The indices of the `count` valid samples with the largest `metric` (NaN skipped).
@@ -226,9 +232,10 @@ pub fn summary(
         .zip(worst_files)
         .map(|((s, v), f)| json!({"sample": s, "metric": c.worst_metric, "value": num(*v), "scenario": f}))
         .collect();
-    let influence: Vec<Value> = influence(t, c)?
+    let (against, ranked) = influence(t, c)?;
+    let influence: Vec<Value> = ranked
         .into_iter()
-        .map(|(col, r)| json!({"column": col, "correlation_with_failure": num(r)}))
+        .map(|(col, r)| json!({"column": col, "correlation": num(r), "with": against}))
         .collect();
     Ok(json!({
         "campaign": c.name,
