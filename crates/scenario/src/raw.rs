@@ -95,6 +95,7 @@ pub(crate) struct RawPlant {
     pub angular_drag_n_m_s2_rad2: Option<[f64; 3]>,
     pub turbulence: Option<RawTurbulence>,
     pub gust: Option<Vec<RawGust>>,
+    pub vehicle: Option<RawPlantVehicle>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -111,6 +112,16 @@ pub(crate) struct RawGust {
     pub start_s: f64,
     pub duration_s: f64,
     pub peak_ned_m_s: [f64; 3],
+}
+
+/// `[plant.vehicle]`: the simulated vehicle where it differs from `[vehicle]` (model mismatch).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawPlantVehicle {
+    pub mass_kg: Option<f64>,
+    pub inertia_kg_m2: Option<[f64; 3]>,
+    pub drag_coeff_n_m_s2: Option<f64>,
+    pub thrust_coeff_n_s2: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
