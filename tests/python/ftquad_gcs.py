@@ -52,7 +52,7 @@ MODES = {
     "AUTO.LAND": (4, 6),
 }
 
-#: ``MAV_CMD_INJECT_FAILURE`` numbers (interface.md).
+#: ``MAV_CMD_INJECT_FAILURE`` numbers (docs/interface.md).
 FAILURE_UNIT_SYSTEM_MOTOR = 101
 FAILURE_TYPE_OK = 0
 FAILURE_TYPE_OFF = 1

@@ -181,7 +181,7 @@ def named_values(lines: list[str]) -> dict[str, float]:
 def test_mavproxy_connects_fetches_params_arms_flies_shows_df_and_lands(mavproxy_and_vehicle):
     mp, v = mavproxy_and_vehicle
 
-    # Heartbeat and mode. The heartbeat says MAV_AUTOPILOT_GENERIC (interface.md), and pymavlink
+    # Heartbeat and mode. The heartbeat says MAV_AUTOPILOT_GENERIC (docs/interface.md), and pymavlink
     # names PX4 modes only for MAV_AUTOPILOT_PX4: MAVProxy prints the number, ALTCTL = 2 << 16.
     mp.expect(r"Detected vehicle 1:1 on link 0", timeout=15)
     detected = mp.time_at(mp.at)

@@ -31,7 +31,7 @@ def test_motor2_loss_is_estimated_isolated_reported_and_cleared_while_altitude_h
     df = v.df()
     assert df[1] < -1.0, f"the injected loss was not felt: DF = {df}"
     assert all(abs(df[i]) < 0.05 for i in (0, 2, 3)), f"isolation: DF = {df}"
-    # ΔF = -fraction x the commanded force (interface.md: param4 is the fraction of the
+    # ΔF = -fraction x the commanded force (docs/interface.md: param4 is the fraction of the
     # commanded force lost). The DOBC raises motor 2's command until the applied force is the
     # hover force again: F2 = F_hover / 0.7 = 7.01 N, so DF2 -> -0.3 x 7.01 = -2.10 N, i.e.
     # -0.43 x F_hover. Measured after 3 s: -2.104 N; the observer's time constant 1/a = 0.1 s.

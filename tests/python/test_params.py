@@ -6,7 +6,7 @@ import math
 from conftest import free_udp_port
 from ftquad_gcs import Vehicle, text_of
 
-#: interface.md's table: name → default.
+#: docs/interface.md's table: name → default.
 SPEC_DEFAULTS = {
     "DOBC_EN": 1, "DOBC_A1": 10, "DOBC_A2": 10, "DOBC_A3": 10, "DOBC_A4": 10,
     "CTL_K1_R": 2, "CTL_K1_P": 2, "CTL_K1_Y": 0.1, "CTL_K1_H": 2,

@@ -37,7 +37,7 @@ use scenario::{OutputMapping, Scenario, Trajectory};
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
-// reliability (issue 5): silent/restarted plant, sim-link drop reports.
+// Sim-link health (docs/reliability.md): silent/restarted plant, sim-link drop reports.
 mod sim_watch;
 pub use sim_watch::{DROP_REPORT_PERIOD, RESTART_AFTER, SILENT_ANNOUNCE_PERIOD};
 
@@ -456,12 +456,12 @@ impl FlightComputer {
     }
 
     /// The OFFBOARD stream is a ground station's liveness, and GCS liveness is measured on
-    /// the wall clock (interface.md): when the lockstep runs faster than real time, a tool
+    /// the wall clock (docs/interface.md): when the lockstep runs faster than real time, a tool
     /// streaming at 20 Hz wall sends only 20 / speed setpoints per autopilot second, and
     /// `fcs`'s `COM_OF_LOSS_T` (autopilot clock) would trip although the stream is alive.
     /// So while the last setpoint is younger than `COM_OF_LOSS_T` of wall time, it is
     /// re-applied every twentieth of `COM_OF_LOSS_T` of autopilot time, stamped with its wall
-    /// age (reliability, issue 5: stamped "now", the fallback came up to 2 × `COM_OF_LOSS_T`
+    /// age (docs/reliability.md; stamped "now", the fallback came up to 2 × `COM_OF_LOSS_T`
     /// after the last setpoint; stamped with its age it comes `COM_OF_LOSS_T` of wall time
     /// after it, within a twentieth, whatever the sim speed).
     ///

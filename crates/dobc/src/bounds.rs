@@ -1,4 +1,4 @@
-//! Closed-form bounds and steady states from the paper and NOTES.md: Remarks 2–3, eqs. (22)–(24),
+//! Closed-form bounds and steady states from the paper and docs/math.md: Remarks 2–3, eqs. (22)–(24),
 //! condition (31), and the backstepping steady-state offset.
 
 use crate::control::Gains;
@@ -65,7 +65,7 @@ pub fn alpha_c(model: &Model, gains: &Gains, rho_df: f64, epsilon_c: f64) -> f64
         .min(condition31_margin(model, gains, rho_df, epsilon_c))
 }
 
-/// Steady-state tracking error of plain backstepping under a constant fault ΔF (NOTES.md):
+/// Steady-state tracking error of plain backstepping under a constant fault ΔF (docs/math.md):
 /// with `Ṡ1 = S2 − K1 S1` and `Ṡ2 = −S1 − K2 S2 + G B ΔF`,
 /// `S1_ss = (I + K1 K2)⁻¹ G(ξ1) B ΔF`. Exact for the paper model with constant G(ξ1)
 /// (the tilt changes G only through cos φ cos θ).

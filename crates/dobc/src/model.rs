@@ -132,7 +132,7 @@ impl Model {
         Vec4::new(gx, gy, gz, cos_phi_cos_theta * self.inv_mass)
     }
 
-    /// Diagonal of `G⁻¹(ξ1)` = (Ix/l, Iy/l, Iz, m / (cos φ cos θ)) (NOTES.md), with the cosine
+    /// Diagonal of `G⁻¹(ξ1)` = (Ix/l, Iy/l, Iz, m / (cos φ cos θ)) (docs/math.md), with the cosine
     /// product clamped at [`MIN_TILT_COSINE`].
     pub fn g_inv_diag(&self, xi1: &Vec4) -> Vec4 {
         self.g_inv_diag_from_cosines(xi1[0].cos() * xi1[1].cos())

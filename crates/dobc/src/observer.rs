@@ -11,7 +11,7 @@ pub const MAX_A_DT: f64 = 1.0;
 /// Observer state ẑ (eq. 10: z = ΔF − P(ξ1, ξ2)).
 ///
 /// The estimate of the force lost by each motor is ΔF̂ = ẑ + P(ξ1, ξ2) — eq. (13) as the proof
-/// (eq. 20) uses it; the printed `dẑ/dt + P` is a misprint (NOTES.md, correction 1). Forces are
+/// (eq. 20) uses it; the printed `dẑ/dt + P` is a misprint (docs/math.md, correction 1). Forces are
 /// negative for lost thrust.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct FaultObserver {
@@ -41,7 +41,7 @@ impl FaultObserver {
         a.component_mul(&(model.b_inv() * model.g_inv_diag(&state.xi1).component_mul(&state.xi2)))
     }
 
-    /// `(∂P/∂ξ1) ξ2 = A B⁻¹ (0, 0, 0, m ḣ (φ̇ tan φ + θ̇ tan θ) / (cos φ cos θ))` (NOTES.md):
+    /// `(∂P/∂ξ1) ξ2 = A B⁻¹ (0, 0, 0, m ḣ (φ̇ tan φ + θ̇ tan θ) / (cos φ cos θ))` (docs/math.md):
     /// only the altitude entry of `G⁻¹` depends on ξ1.
     pub fn dp_dxi1_xi2(model: &Model, a: &Vec4, state: &State) -> Vec4 {
         Terms::new(model, a, state).dp_dxi1_xi2

@@ -56,7 +56,7 @@ pub struct Vehicle {
 
 impl Vehicle {
     /// Table I of the paper, "+" frame as in eq. (6), and F_max = 9.81 N (thrust-to-weight 2),
-    /// as fixed by `shared/spec/paper-scenario.md`.
+    /// as fixed by `docs/paper-scenario.md`.
     pub fn paper() -> Self {
         let arm_m = 0.2;
         Self {

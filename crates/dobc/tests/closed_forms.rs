@@ -1,4 +1,4 @@
-//! The paper's math checked against closed forms (NOTES.md "Worked pieces").
+//! The paper's math checked against closed forms (docs/math.md, "Derived forms").
 //!
 //! These tests integrate eq. (7) with their own small RK4 (independent of the `plant` crate) so
 //! that a bug in the plant cannot hide a bug here, and vice versa.
@@ -88,7 +88,7 @@ fn allocation_matrix_of_plus_frame_is_eq6() {
         1.0, 1.0, 1.0, 1.0,
     );
     assert!((model.b() - eq6).amax() < 1e-15, "B = {}", model.b());
-    // NOTES.md: B Bᵀ = diag(2, 2, 4k², 4), so B⁻¹ = Bᵀ diag(1/2, 1/2, 1/(4k²), 1/4).
+    // docs/math.md: B Bᵀ = diag(2, 2, 4k², 4), so B⁻¹ = Bᵀ diag(1/2, 1/2, 1/(4k²), 1/4).
     let bbt = model.b() * model.b().transpose();
     assert!((bbt - Mat4::from_diagonal(&Vec4::new(2.0, 2.0, 4.0 * k * k, 4.0))).amax() < 1e-15);
     let b_inv = model.b().transpose()
@@ -153,7 +153,7 @@ fn dp_dxi1_matches_finite_difference_directional_derivative() {
 
 #[test]
 fn observer_is_a_filter_of_the_force_mismatch() {
-    // NOTES.md: dΔF̂/dt = A [B⁻¹ G⁻¹ (ξ̇2 − f) − F − ΔF̂]. Check at one state by differentiating
+    // docs/math.md: dΔF̂/dt = A [B⁻¹ G⁻¹ (ξ̇2 − f) − F − ΔF̂]. Check at one state by differentiating
     // ΔF̂ = ẑ + P along the true motion: d/dt ΔF̂ = dẑ/dt + (∂P/∂ξ1) ξ2 + (∂P/∂ξ2) ξ̇2.
     let model = Model::paper();
     let a = Vec4::new(10.0, 20.0, 5.0, 8.0);
@@ -297,7 +297,7 @@ fn estimation_error_does_not_depend_on_the_controller() {
 
 #[test]
 fn backstepping_settles_at_the_closed_form_offset_and_dobc_at_zero() {
-    // NOTES.md: S1_ss = (I + K1 K2)⁻¹ G(ξ1) B ΔF for plain backstepping under a constant fault.
+    // docs/math.md: S1_ss = (I + K1 K2)⁻¹ G(ξ1) B ΔF for plain backstepping under a constant fault.
     // The yaw loop has poles −0.1 ± j (time constant 10 s): fly 150 s so it settles to < 1e-6.
     let df = Vec4::new(-0.4, -1.2, 0.0, -0.3);
     let r = Reference::hold(Vec4::new(0.0, 0.0, 0.0, 5.0));

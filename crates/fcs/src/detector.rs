@@ -1,7 +1,7 @@
 //! Per-motor fault detection and isolation on the observer's estimate ΔF̂ (eq. 13, corrected:
 //! ΔF̂ = ẑ + P), as `dobc::StepStatus::df_hat` gives it every control step.
 //!
-//! The estimate of each motor follows its own loss with the first-order lag 1/aᵢ (NOTES.md:
+//! The estimate of each motor follows its own loss with the first-order lag 1/aᵢ (docs/math.md:
 //! the estimation error obeys ė = −A e + dΔF/dt, eq. 18, whatever the controller does), so a
 //! loss on one motor shows in that motor's estimate only: isolation is the index of the
 //! estimate that passes the threshold.

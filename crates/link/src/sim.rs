@@ -51,7 +51,7 @@ pub const FAILURE_TYPE_OK: u8 = 0;
 pub const FAILURE_TYPE_OFF: u8 = 1;
 /// `FAILURE_TYPE_SLOW` as MAVLink numbers it (pymavlink's `FAILURE_TYPE_SLOW`, MAVSDK).
 pub const FAILURE_TYPE_SLOW: u8 = 5;
-/// The number `shared/spec/interface.md` gives for `FAILURE_TYPE_SLOW`; MAVLink calls 3
+/// The number the first version of `docs/interface.md` gave `FAILURE_TYPE_SLOW`; MAVLink calls 3
 /// `FAILURE_TYPE_GARBAGE`, which means nothing for a rotor's force, so both 3 and 5 are
 /// accepted as the partial loss.
 pub const FAILURE_TYPE_SLOW_INTERFACE_MD: u8 = 3;

@@ -2,8 +2,8 @@
 //! dedicated thread, no runtime in between.
 //!
 //! Why not the `mavlink` crate's connections: a lockstep round trip must stay under 40 µs, and
-//! thread wake-ups dominate (`shared/notes/ecosystem.md`: 30–45 µs blocking vs 75 µs with
-//! tokio). Owning the socket also gives what the crate's connections do not: the port actually
+//! thread wake-ups dominate (measured when choosing: 30–45 µs per round trip between two
+//! processes with blocking sockets, 75 µs with tokio on both ends). Owning the socket also gives what the crate's connections do not: the port actually
 //! bound for `udpin:…:0`, receive deadlines, a count of every dropped byte run (their readers
 //! skip bad frames silently), several frames in one datagram (one `sendto` per step), and a
 //! `udpin` peer that only a valid MAVLink frame can move (the crate's follows any datagram,

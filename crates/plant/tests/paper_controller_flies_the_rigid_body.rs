@@ -1,5 +1,5 @@
 //! The paper's controller, designed on model (7), flies the 6-DoF rigid body: the reference
-//! scenario of `shared/spec/paper-scenario.md` (references, faults, gains, 1 kHz ZOH), but with
+//! scenario of `docs/paper-scenario.md` (references, faults, gains, 1 kHz ZOH), but with
 //! the rigid body as the plant, starting on the ground. This is the check that the two plants
 //! share every convention the controller relies on (frames, signs, allocation, paper state).
 

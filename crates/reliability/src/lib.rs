@@ -1,4 +1,4 @@
-//! # ftquad-reliability — the reliability tests of issue 5, and what they share
+//! # ftquad-reliability — the reliability tests across processes, and what they share
 //!
 //! The tests (`tests/`) run the real binaries (`plant-sim`, `autopilot`, `sil`, `netem`) on free
 //! loopback ports and check what `docs/reliability.md` claims: link faults through

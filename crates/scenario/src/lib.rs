@@ -33,7 +33,7 @@ pub const EMBEDDED_PAPER_ORIGIN: &str = "<embedded paper scenario>";
 pub const PAPER_TOML: &str = include_str!("../../../scenarios/paper.toml");
 
 /// Largest |φd| or |θd| a reference may reach, 60° (Assumption 2 needs |φ|, |θ| < π/2
-/// strictly; NOTES.md correction 3 asks to refuse references beyond the envelope). The bound
+/// strictly; docs/math.md, correction 3, asks to refuse references beyond the envelope). The bound
 /// checked is [`Trajectory::abs_bound`]; the initial φ, θ are held to the same limit.
 pub const MAX_TILT_RAD: f64 = std::f64::consts::FRAC_PI_3;
 
@@ -227,7 +227,7 @@ impl Scenario {
         Self::from_toml_str(&text, &origin)
     }
 
-    /// The paper scenario (`shared/spec/paper-scenario.md`), from the embedded
+    /// The paper scenario (`docs/paper-scenario.md`), from the embedded
     /// `scenarios/paper.toml`.
     pub fn paper() -> Scenario {
         match Self::from_toml_str(PAPER_TOML, EMBEDDED_PAPER_ORIGIN) {

@@ -1,4 +1,4 @@
-//! `scenarios/paper.toml` is exactly `shared/spec/paper-scenario.md`.
+//! `scenarios/paper.toml` is exactly `docs/paper-scenario.md`.
 
 mod common;
 

@@ -1,4 +1,4 @@
-//! The closed loop in one process, exactly as `shared/spec/paper-scenario.md` defines it.
+//! The closed loop in one process, exactly as `docs/paper-scenario.md` defines it.
 //!
 //! At t_k = k dt the controller samples the plant's truth (through the scenario's state noise,
 //! if any), evaluates the reference, and runs one [`Dobc::step`] (observer estimate, eq. (13)
@@ -46,7 +46,7 @@ impl std::fmt::Debug for ClosedLoop {
 
 impl ClosedLoop {
     /// A loop around `plant` at period `dt_s`. The controller's observer starts with ΔF̂ = 0 at
-    /// the first state it sees (ẑ(0) = −P(ξ(0)), paper-scenario.md).
+    /// the first state it sees (ẑ(0) = −P(ξ(0)), docs/paper-scenario.md).
     pub fn new(
         plant: Box<dyn Plant + Send>,
         mut sensors: Sensors,

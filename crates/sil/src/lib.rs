@@ -1,7 +1,7 @@
 //! # ftquad-sil — scenario runs and their reports
 //!
 //! - [`closed_loop`]: the loop in one process (plant + sensors + [`dobc::Dobc`]), as
-//!   `shared/spec/paper-scenario.md` defines it; [`run_in_process`] gives a [`RunRecord`].
+//!   `docs/paper-scenario.md` defines it; [`run_in_process`] gives a [`RunRecord`].
 //! - [`record`]: [`Sample`] and [`RunRecord`], from which the whole report is computed.
 //! - [`metrics`]: the RUN object of `metrics.json` and the pass criteria.
 //! - [`steps_csv`]: per-step logs (write, read, column names shared with the autopilot's

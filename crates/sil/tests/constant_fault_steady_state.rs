@@ -1,4 +1,4 @@
-//! Under constant faults, plain backstepping settles at the closed form of NOTES.md,
+//! Under constant faults, plain backstepping settles at the closed form of docs/math.md,
 //! `S1_ss = (I + K1 K2)⁻¹ G(ξ1) B ΔF` (`dobc::bounds::backstepping_steady_state`), and DOBC at
 //! zero: a hover scenario with three constant losses from t = 0, flown in the closed loop.
 

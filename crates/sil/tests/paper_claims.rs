@@ -1,4 +1,4 @@
-//! The paper's claims on the paper scenario (shared/spec/paper-scenario.md), measured on the
+//! The paper's claims on the paper scenario (docs/paper-scenario.md), measured on the
 //! in-process closed loop: the fault is felt, both controllers agree before it, DOBC keeps
 //! tracking afterwards while backstepping drifts (worst in altitude), and the estimates follow
 //! the faults with the lag set by A.

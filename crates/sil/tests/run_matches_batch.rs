@@ -79,7 +79,7 @@ fn two_process_paper_run_matches_the_in_process_batch_run_to_f32_wire_precision(
     ];
     let one = compute_report(&scenario, &batch_records).unwrap();
 
-    // The faults were felt: without compensation the altitude drifts (paper-scenario.md).
+    // The faults were felt: without compensation the altitude drifts (docs/paper-scenario.md).
     let bs = &two.json["runs"]["backstepping"]["tracking"]["post_fault"]["h_m"]["max_abs"];
     assert!(
         bs.as_f64().unwrap() > 0.2,

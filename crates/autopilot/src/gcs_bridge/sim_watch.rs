@@ -1,4 +1,4 @@
-//! Sim-link health of the flight computer (issue 5; `docs/reliability.md`): a silent plant, a
+//! Sim-link health of the flight computer (`docs/reliability.md`): a silent plant, a
 //! restarted plant, and the sim link's drop counters, reported to the log and the ground.
 //!
 //! - **Silent plant.** Every state sample from the plant (new, repeated or older) is

@@ -210,7 +210,7 @@ impl Sim {
     }
 }
 
-/// The paper's references, exactly (shared/spec/paper-scenario.md).
+/// The paper's references, exactly (docs/paper-scenario.md).
 pub fn paper_reference(t: f64) -> Reference {
     use dobc::kinematics::smoothstep5;
     let (s, ds, dds) = smoothstep5(t / 5.0);

@@ -1,6 +1,6 @@
 //! GCS links (autopilot ⇄ ground tools): QGroundControl, MAVProxy, pymavlink, MAVSDK.
 //!
-//! The contract is the GCS-links section of `shared/spec/interface.md`; the user's view is
+//! The contract is the GCS-links section of `docs/interface.md`; the user's view is
 //! `docs/ground-station.md`.
 //!
 //! ```text

@@ -1,5 +1,5 @@
-//! What the GCS links refused, reported to the log and to the ground (issue 5;
-//! `docs/reliability.md`).
+//! What the GCS links refused, reported to the log and to the ground
+//! (`docs/reliability.md`).
 //!
 //! The counters live in [`super::GcsCounters`] (per link). Once a second the GCS thread calls
 //! [`DropReport::second`]:

@@ -1,4 +1,4 @@
-//! MAVLink 2 message signing on the GCS links (issue 5; `docs/reliability.md`,
+//! MAVLink 2 message signing on the GCS links (`docs/reliability.md`,
 //! <https://mavlink.io/en/guide/message_signing.html>).
 //!
 //! With a key (`autopilot --signing-key FILE`, `sil up --signing-key FILE`), every frame the

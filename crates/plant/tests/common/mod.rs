@@ -1,5 +1,5 @@
 //! What several plant tests share: the paper scenario's references and faults
-//! (`shared/spec/paper-scenario.md`), written out so the plant crate needs no scenario parser.
+//! (`docs/paper-scenario.md`), written out so the plant crate needs no scenario parser.
 
 use dobc::kinematics::smoothstep5;
 use dobc::{Reference, Vec4, Vehicle};
