@@ -7,7 +7,7 @@
 //! in lockstep), the normalised controls sent, and the mode. Numbers in Rust's shortest
 //! round-trip form; flags 0/1.
 
-use crate::pilot::PilotStep;
+use crate::gcs_bridge::ControlStep;
 use std::io::{BufWriter, Write};
 
 /// Every column, in file order.
@@ -97,7 +97,7 @@ impl<W: Write> FlightLog<W> {
     /// Appends the row of `step`, which used the state sample of sim time `state_t_s`.
     pub fn write(
         &mut self,
-        step: &PilotStep,
+        step: &ControlStep,
         state_t_s: f64,
         mode: ModeColumns,
     ) -> std::io::Result<()> {

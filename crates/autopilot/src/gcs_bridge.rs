@@ -1,7 +1,8 @@
 //! The flight computer with ground stations: `fcs` (modes, shaper, fault detector, parameters)
 //! around the paper's controller, driven by requests from the GCS links and reporting to them.
 //!
-//! Each control step ([`FlightComputer::step`], same contract as [`crate::Pilot::step`]):
+//! Each control step ([`FlightComputer::step`]: the state sample as received and the autopilot's
+//! time in, a [`ControlStep`] out; no I/O, no clock read):
 //!
 //! 1. [`fcs::modes::FlightControl::step`] with the measured state → the C² reference
 //!    (takeoff, hold, OFFBOARD setpoints and land all go through `fcs::shaper`; AUTO.MISSION
@@ -21,7 +22,6 @@
 //! [`FlightComputer::plant_ack`]).
 
 use crate::flight_log::ModeColumns;
-use crate::pilot::PilotStep;
 use dobc::kinematics::{RigidState, paper_state};
 use dobc::{Dobc, Law, Model, State, StepStatus, Vec4, Vehicle};
 use fcs::detector::{DetectorParams, FaultDetector};
@@ -36,6 +36,23 @@ use link::{AutopilotLink, CommandOutcome, FailureCommand, LinkError};
 use scenario::{OutputMapping, Scenario, Trajectory};
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
+
+/// What one control step computed (the flight log row and the actuator message).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlStep {
+    /// Autopilot time of the step [s].
+    pub t_s: f64,
+    /// The state as received, in the paper's coordinates.
+    pub state: State,
+    /// The reference and its derivatives at `t_s`.
+    pub reference: dobc::Reference,
+    /// Observer and law outputs.
+    pub status: StepStatus,
+    /// Normalised command per motor (output mapping of the limited forces).
+    pub controls: [f64; 4],
+    /// Motors armed.
+    pub armed: bool,
+}
 
 // Sim-link health (docs/reliability.md): silent/restarted plant, sim-link drop reports.
 mod sim_watch;
@@ -526,7 +543,7 @@ impl FlightComputer {
     }
 
     /// One control step at autopilot time `t_s` with the state `state` as received.
-    pub fn step(&mut self, t_s: f64, state: &RigidState) -> PilotStep {
+    pub fn step(&mut self, t_s: f64, state: &RigidState) -> ControlStep {
         if !self.sim_watch.heard_externally() {
             self.last_sample_at = Some(Instant::now()); // reliability: else sim_state_heard
         }
@@ -605,7 +622,7 @@ impl FlightComputer {
                 0.0
             }
         });
-        PilotStep {
+        ControlStep {
             t_s,
             state: out.control_state,
             reference: out.reference,

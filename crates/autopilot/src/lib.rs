@@ -6,7 +6,6 @@
 //! mapping, `HIL_ACTUATOR_CONTROLS` out. It never reads the plant's faults: its estimate comes
 //! from the observer alone.
 //!
-//! - [`pilot`]: one control step, pure.
 //! - [`runner`]: the lockstep and real-time loops, GCS telemetry, failure forwarding.
 //! - [`flight_log`]: the per-step CSV.
 //! - [`gcs_bridge`]: the flight computer with ground stations (`fcs` modes, shaper, detector,
@@ -14,9 +13,8 @@
 
 pub mod flight_log;
 pub mod gcs_bridge;
-pub mod pilot;
 pub mod runner;
 
 pub use flight_log::{FLIGHT_LOG_COLUMNS, FlightLog, ModeColumns};
-pub use pilot::{Pilot, PilotStep};
+pub use gcs_bridge::ControlStep;
 pub use runner::{Ending, Options, Summary, run};

@@ -1,4 +1,4 @@
-//! The autopilot's loops around [`Pilot`]: lockstep (one control step per new state sample,
+//! The autopilot's loops around [`FlightComputer`]: lockstep (one control step per new state sample,
 //! clock = sim time) and real time (a fixed-rate loop with absolute deadlines on this thread,
 //! latest state).
 //!
@@ -20,8 +20,7 @@
 //! every case.
 
 use crate::flight_log::FlightLog;
-use crate::gcs_bridge::{FlightComputer, Start};
-use crate::pilot::PilotStep;
+use crate::gcs_bridge::{ControlStep, FlightComputer, Start};
 use anyhow::Context;
 use dobc::Law;
 use link::gcs::{Gcs, GcsConfig};
@@ -140,9 +139,9 @@ const MAX_REFUSALS_LOGGED: u32 = 10;
 const ANNOUNCE_PERIOD: Duration = Duration::from_millis(100);
 /// Lockstep receive timeout while waiting, to notice signals and timeouts.
 const POLL_PERIOD: Duration = Duration::from_millis(50);
-struct Flight<'a> {
+struct FlightLoop<'a> {
     options: &'a Options,
-    pilot: FlightComputer,
+    computer: FlightComputer,
     link: AutopilotLink,
     log: Option<FlightLog<File>>,
     gcs: Option<Gcs>,
@@ -151,17 +150,17 @@ struct Flight<'a> {
     summary: Summary,
 }
 
-impl Flight<'_> {
+impl FlightLoop<'_> {
     /// Handles one message; returns the state sample if it was one.
     fn handle(&mut self, msg: AutopilotIn) -> Option<StateSample> {
         match msg {
             AutopilotIn::State(s) => {
-                self.pilot.sim_state_heard(); // reliability: gcs_bridge/sim_watch.rs
+                self.computer.sim_state_heard(); // reliability: gcs_bridge/sim_watch.rs
                 return Some(s);
             }
             AutopilotIn::CommandAck { command, outcome } => {
                 if command == link::gcs::inject_failure_command_id() {
-                    self.pilot.plant_ack(outcome);
+                    self.computer.plant_ack(outcome);
                     eprintln!("autopilot: plant answered MAV_CMD_INJECT_FAILURE: {outcome:?}");
                 } else {
                     eprintln!(
@@ -185,18 +184,18 @@ impl Flight<'_> {
     /// Ground-station requests (commands, setpoints, parameters, failure injections to
     /// forward): `crate::gcs_bridge`.
     fn forward_gcs_commands(&mut self) -> Result<(), LinkError> {
-        self.summary.failures_forwarded += self.pilot.poll(&mut self.link)?;
+        self.summary.failures_forwarded += self.computer.poll(&mut self.link)?;
         Ok(())
     }
 
-    /// Steps the pilot at autopilot time `t_usec` with `sample`, answers it, logs it.
+    /// Steps the flight computer at autopilot time `t_usec` with `sample`, answers it, logs it.
     fn control(
         &mut self,
         t_usec: u64,
         sample: &StateSample,
         lockstep: bool,
     ) -> anyhow::Result<ActuatorCommand> {
-        let step: PilotStep = self.pilot.step(time_s(t_usec), &sample.state);
+        let step: ControlStep = self.computer.step(time_s(t_usec), &sample.state);
         let command = ActuatorCommand {
             time_usec: sample.time_usec,
             controls: step.controls,
@@ -205,8 +204,12 @@ impl Flight<'_> {
         };
         self.link.send_actuators(&command)?;
         if let Some(log) = &mut self.log {
-            log.write(&step, time_s(sample.time_usec), self.pilot.mode_columns())
-                .context("writing the flight log")?;
+            log.write(
+                &step,
+                time_s(sample.time_usec),
+                self.computer.mode_columns(),
+            )
+            .context("writing the flight log")?;
         }
         self.summary.steps += 1;
         self.summary.sim_time_s = step.t_s;
@@ -221,7 +224,8 @@ impl Flight<'_> {
                 return Ok(Err(Ending::Signal));
             }
             if announced.is_none_or(|t| t.elapsed() >= ANNOUNCE_PERIOD) {
-                self.link.send_heartbeat(true, self.pilot.custom_mode())?;
+                self.link
+                    .send_heartbeat(true, self.computer.custom_mode())?;
                 announced = Some(Instant::now());
             }
             self.forward_gcs_commands()?;
@@ -251,10 +255,10 @@ impl Flight<'_> {
         let mut last_rx = Instant::now();
         let mut last: Option<ActuatorCommand> = None;
         let mut reached_end = false;
-        self.pilot.fly_mission_on_sim_time(); // reliability: sim_watch.rs
+        self.computer.fly_mission_on_sim_time(); // reliability: sim_watch.rs
         let ending = loop {
             // reliability (sim_watch.rs): a restarted plant (clock back) starts a new flight.
-            if last.is_some_and(|c| self.pilot.plant_restarted(sample.time_usec, c.time_usec)) {
+            if last.is_some_and(|c| self.computer.plant_restarted(sample.time_usec, c.time_usec)) {
                 (last, reached_end) = (None, false);
             }
             // The sample just received.
@@ -286,7 +290,7 @@ impl Flight<'_> {
                     break Err(Ending::Signal);
                 }
                 self.forward_gcs_commands()?;
-                let wait = self.pilot.sim_watch(&mut self.link, POLL_PERIOD)?; // reliability
+                let wait = self.computer.sim_watch(&mut self.link, POLL_PERIOD)?; // reliability
                 match self.link.recv(Wait::For(wait)) {
                     Err(LinkError::Closed { .. }) => {
                         break Err(if reached_end {
@@ -362,7 +366,7 @@ impl Flight<'_> {
                         last_rx = Instant::now();
                         if let Some(s) = self.handle(msg)
                             // reliability (sim_watch.rs): newer, or from a restarted plant.
-                            && self.pilot.newer_or_restarted(s.time_usec, latest.time_usec)
+                            && self.computer.newer_or_restarted(s.time_usec, latest.time_usec)
                         {
                             latest = s;
                         }
@@ -375,7 +379,7 @@ impl Flight<'_> {
             if last_rx.elapsed() >= self.options.sim_timeout {
                 break Ending::SimSilent;
             }
-            self.pilot.sim_watch(&mut self.link, Duration::ZERO)?; // reliability
+            self.computer.sim_watch(&mut self.link, Duration::ZERO)?; // reliability
             self.forward_gcs_commands()?;
             let t_usec = time_usec(k as f64 * dt_s);
             self.control(t_usec, &latest, false)?;
@@ -428,9 +432,9 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         }
         None => None,
     };
-    let mut flight = Flight {
+    let mut flight = FlightLoop {
         options,
-        pilot: FlightComputer::new(scenario, options.rate_hz, params, options.start, port),
+        computer: FlightComputer::new(scenario, options.rate_hz, params, options.start, port),
         link,
         log,
         gcs,
@@ -483,7 +487,7 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         link::StateSource::Odometry => "odometry",
         link::StateSource::HilStateQuaternion => "hil_state_quaternion",
     });
-    s.gcs_dropped = flight.pilot.gcs_dropped();
+    s.gcs_dropped = flight.computer.gcs_dropped();
     if let Some(gcs) = flight.gcs.take() {
         eprintln!("autopilot: {}", link::gcs::summary_line(gcs.counters())); // reliability
         gcs.stop();
