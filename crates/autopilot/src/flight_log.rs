@@ -7,7 +7,7 @@
 //! in lockstep), the normalised controls sent, and the mode. Numbers in Rust's shortest
 //! round-trip form; flags 0/1.
 
-use crate::gcs_bridge::ControlStep;
+use crate::flight_computer::ControlStep;
 use std::io::{BufWriter, Write};
 
 /// Every column, in file order.

@@ -8,13 +8,13 @@
 //!
 //! - [`runner`]: the lockstep and real-time loops, GCS telemetry, failure forwarding.
 //! - [`flight_log`]: the per-step CSV.
-//! - [`gcs_bridge`]: the flight computer with ground stations (`fcs` modes, shaper, detector,
+//! - [`flight_computer`]: the flight computer with ground stations (`fcs` modes, shaper, detector,
 //!   parameters; GCS requests in, telemetry out).
 
 pub mod flight_log;
-pub mod gcs_bridge;
+pub mod flight_computer;
 pub mod runner;
 
 pub use flight_log::{FLIGHT_LOG_COLUMNS, FlightLog, ModeColumns};
-pub use gcs_bridge::ControlStep;
+pub use flight_computer::ControlStep;
 pub use runner::{Ending, Options, Summary, run};

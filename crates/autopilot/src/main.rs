@@ -1,7 +1,7 @@
 //! `autopilot`: the fixed-rate DOBC loop against a plant over the MAVLink sim link.
 
 use anyhow::Context;
-use autopilot::gcs_bridge::Start;
+use autopilot::flight_computer::Start;
 use autopilot::{Ending, Options};
 use clap::Parser;
 use dobc::Law;

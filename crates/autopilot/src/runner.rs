@@ -20,7 +20,7 @@
 //! every case.
 
 use crate::flight_log::FlightLog;
-use crate::gcs_bridge::{ControlStep, FlightComputer, Start};
+use crate::flight_computer::{ControlStep, FlightComputer, Start};
 use anyhow::Context;
 use dobc::Law;
 use link::gcs::{Gcs, GcsConfig};
@@ -60,7 +60,7 @@ pub struct Options {
     pub origin: Option<GeoOrigin>,
     /// Real time: sleep ends this long before each deadline, then spin.
     pub spin_margin: Duration,
-    // -- ground stations (crate::gcs_bridge) --
+    // -- ground stations (crate::flight_computer) --
     /// How the flight starts: armed on the scenario trajectory, or disarmed on the ground.
     pub start: Start,
     /// Parameter file: loaded at start, every accepted `PARAM_SET` written to it
@@ -155,7 +155,7 @@ impl FlightLoop<'_> {
     fn handle(&mut self, msg: AutopilotIn) -> Option<StateSample> {
         match msg {
             AutopilotIn::State(s) => {
-                self.computer.sim_state_heard(); // reliability: gcs_bridge/sim_watch.rs
+                self.computer.sim_state_heard(); // reliability: flight_computer/sim_watch.rs
                 return Some(s);
             }
             AutopilotIn::CommandAck { command, outcome } => {
@@ -182,7 +182,7 @@ impl FlightLoop<'_> {
     }
 
     /// Ground-station requests (commands, setpoints, parameters, failure injections to
-    /// forward): `crate::gcs_bridge`.
+    /// forward): `crate::flight_computer`.
     fn forward_gcs_commands(&mut self) -> Result<(), LinkError> {
         self.summary.failures_forwarded += self.computer.poll(&mut self.link)?;
         Ok(())
@@ -401,7 +401,7 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         .context("opening the sim link")?;
     link.transport().set_spin(options.spin);
     let (params, problems) =
-        crate::gcs_bridge::load_params(scenario, options.law, options.params_path.as_deref())?;
+        crate::flight_computer::load_params(scenario, options.law, options.params_path.as_deref())?;
     for p in &problems {
         eprintln!("autopilot: {p}");
     }

@@ -5,7 +5,7 @@
 //! - GCS links: the framing ([`link::frame::parse_frame`]), then
 //!   [`link::gcs::GcsCore::on_message`] / `on_undecodable`, as the GCS thread's datagram loop
 //!   (`link::gcs::hub`) calls them, then the requests into the flight computer
-//!   ([`autopilot::gcs_bridge::FlightComputer`], through a [`Loopback`] port), then one control
+//!   ([`autopilot::flight_computer::FlightComputer`], through a [`Loopback`] port), then one control
 //!   step of the vehicle (`sil up`'s rigid body standing on the ground).
 //! - the sim link: the framing, then the decoders both ends apply (`ODOMETRY`,
 //!   `HIL_STATE_QUATERNION`, `HIL_SENSOR` at the autopilot; `HIL_ACTUATOR_CONTROLS`,
@@ -25,7 +25,7 @@
 //! checksums, unknown message ids, frames for other systems, and well-formed messages with
 //! NaN, infinite or huge fields (setpoints, parameters, command arguments, intervals).
 
-use autopilot::gcs_bridge::{FlightComputer, Start, initial_params};
+use autopilot::flight_computer::{FlightComputer, Start, initial_params};
 use dobc::Law;
 use dobc::kinematics::RigidState;
 use link::frame::{DropReason, Encoder, Parsed, parse_frame};

@@ -1,7 +1,7 @@
 //! The flight computer with ground-station requests, in one process and without sockets
 //! (`link::gcs::Loopback`), flying the rigid body of `sil up`'s built-in scenario.
 
-use autopilot::gcs_bridge::{FlightComputer, Start, initial_params};
+use autopilot::flight_computer::{FlightComputer, Start, initial_params};
 use dobc::Law;
 use link::gcs::{Event, Loopback, Px4Mode, Request, Setpoint, Snapshot, VehicleCommand};
 use link::{CommandOutcome, FailureCommand, Motors};
@@ -335,7 +335,7 @@ fn loading_the_parameter_file_sweeps_temporaries_of_killed_writers() {
     std::fs::write(&stale, "DOBC_EN 1\nhalf a li").unwrap();
 
     let (params, problems) =
-        autopilot::gcs_bridge::load_params(&scenario, Law::Dobc, Some(&path)).unwrap();
+        autopilot::flight_computer::load_params(&scenario, Law::Dobc, Some(&path)).unwrap();
     assert!(!stale.exists(), "stale temporary kept: {problems:?}");
     assert!(
         problems

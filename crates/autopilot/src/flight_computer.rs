@@ -99,7 +99,7 @@ pub struct FlightComputer {
     /// clock) and when it was last applied (autopilot clock). Kept per kind so that a tool
     /// streaming both (attitude and a climb rate) keeps both alive.
     last_setpoint: [Option<(modes::Setpoint, Instant, f64)>; 2],
-    sim_watch: sim_watch::SimWatch, // reliability: gcs_bridge/sim_watch.rs
+    sim_watch: sim_watch::SimWatch, // reliability: flight_computer/sim_watch.rs
 }
 
 fn fcs_severity(s: fcs::text::Severity) -> Severity {
