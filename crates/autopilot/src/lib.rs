@@ -11,10 +11,10 @@
 //! - [`flight_computer`]: the flight computer with ground stations (`fcs` modes, shaper, detector,
 //!   parameters; GCS requests in, telemetry out).
 
-pub mod flight_log;
 pub mod flight_computer;
+pub mod flight_log;
 pub mod runner;
 
-pub use flight_log::{FLIGHT_LOG_COLUMNS, FlightLog, ModeColumns};
 pub use flight_computer::ControlStep;
+pub use flight_log::{FLIGHT_LOG_COLUMNS, FlightLog, ModeColumns};
 pub use runner::{Ending, Options, Summary, run};

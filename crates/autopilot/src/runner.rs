@@ -19,8 +19,8 @@
 //! before it), when a TCP plant closes, or on SIGINT/SIGTERM; the flight log is flushed in
 //! every case.
 
-use crate::flight_log::FlightLog;
 use crate::flight_computer::{ControlStep, FlightComputer, Start};
+use crate::flight_log::FlightLog;
 use anyhow::Context;
 use dobc::Law;
 use link::gcs::{Gcs, GcsConfig};

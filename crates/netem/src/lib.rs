@@ -17,7 +17,9 @@
 //!   per datagram, so jitter alone can already reorder datagrams closer than `jitter`;
 //! - with probability `duplicate` a second copy follows it at the same due time;
 //! - with probability `reorder` it is held back until the next datagram of the same
-//!   direction has been sent (then it follows that one), or at most [`REORDER_MAX_HOLD`].
+//!   direction has been sent (then it follows that one), or at most [`REORDER_MAX_HOLD`];
+//! - with probability `late` (a fifth draw, made only when `late` > 0) it is delivered
+//!   `late_by` after that, so that what is sent meanwhile overtakes it.
 //!
 //! Safety bounds (it is a test tool): both addresses must be loopback; the proxy stops by
 //! itself after `max_datagrams` received (both directions together) or `max_duration`.
@@ -55,6 +57,12 @@ pub struct Impairment {
     pub delay: Duration,
     /// Random extra delay, uniform in [0, jitter], drawn per datagram.
     pub jitter: Duration,
+    /// Probability that a datagram is delivered late: `late_by` after the rest of its delay,
+    /// so that the traffic sent after it overtakes it (a heavy tail of the delay, as a
+    /// congested or retrying link gives), in [0, 1].
+    pub late: f64,
+    /// How late a `late` datagram is.
+    pub late_by: Duration,
 }
 
 impl Impairment {
@@ -65,6 +73,8 @@ impl Impairment {
         reorder: 0.0,
         delay: Duration::ZERO,
         jitter: Duration::ZERO,
+        late: 0.0,
+        late_by: Duration::ZERO,
     };
 
     /// Checks the probabilities and delays.
@@ -73,6 +83,7 @@ impl Impairment {
             ("drop", self.drop),
             ("duplicate", self.duplicate),
             ("reorder", self.reorder),
+            ("late", self.late),
         ] {
             if !(p.is_finite() && (0.0..=1.0).contains(&p)) {
                 return Err(ConfigError::Probability {
@@ -83,7 +94,7 @@ impl Impairment {
             }
         }
         let longest = Duration::from_secs(60);
-        if self.delay > longest || self.jitter > longest {
+        if self.delay > longest || self.jitter > longest || self.late_by > longest {
             return Err(ConfigError::Delay { direction });
         }
         Ok(())
@@ -266,6 +277,9 @@ impl Decider {
         let u_dup: f64 = self.rng.random();
         let u_reorder: f64 = self.rng.random();
         let u_jitter: f64 = self.rng.random();
+        // A fifth draw only when `late` is asked for, so the streams of impairments without
+        // it stay what they were.
+        let late = self.imp.late > 0.0 && self.rng.random::<f64>() < self.imp.late;
         let drop = u_drop < self.imp.drop;
         Decision {
             drop,
@@ -274,7 +288,12 @@ impl Decider {
             delay: if drop {
                 Duration::ZERO
             } else {
-                self.imp.delay + self.imp.jitter.mul_f64(u_jitter)
+                let late_by = if late {
+                    self.imp.late_by
+                } else {
+                    Duration::ZERO
+                };
+                self.imp.delay + self.imp.jitter.mul_f64(u_jitter) + late_by
             },
         }
     }

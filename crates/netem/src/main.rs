@@ -101,6 +101,9 @@ fn impairment(base: &Args, prefix: &str, o: [Option<f64>; 5]) -> anyhow::Result<
             &format!("{prefix}jitter-ms"),
             o[4].unwrap_or(base.jitter_ms),
         )?,
+        // Late delivery is for the library's callers (tests); the command line has none.
+        late: 0.0,
+        late_by: Duration::ZERO,
     })
 }
 

@@ -116,6 +116,7 @@ fn decisions_are_a_function_of_seed_direction_and_index_at_the_configured_rates(
         reorder: 0.02,
         delay: Duration::from_millis(2),
         jitter: Duration::from_millis(5),
+        ..Impairment::NONE
     };
     let seq = |seed, dir| {
         let mut d = Decider::new(seed, dir, imp);
@@ -212,6 +213,7 @@ fn loss_duplication_reordering_and_delay_show_in_the_traffic_and_the_counters() 
         reorder: 0.05,
         delay: Duration::from_millis(2),
         jitter: Duration::from_millis(5),
+        ..Impairment::NONE
     };
     let proxy = Proxy::start(config(echo.addr, up, Impairment::NONE, 42)).unwrap();
     let n = 3000;
@@ -318,4 +320,57 @@ fn it_stops_itself_at_its_datagram_bound_and_refuses_what_is_not_a_bounded_loopb
     bad.down.drop = 1.5;
     let e = Proxy::start(bad).unwrap_err();
     assert_eq!(e.to_string(), "netem: down: drop = 1.5 must be in [0, 1]");
+}
+
+/// `late` delays the datagrams it picks by `late_by` on top of the rest, at the asked rate,
+/// and with `late` = 0 there is no fifth draw: `late_by` alone changes no decision.
+#[test]
+fn late_datagrams_come_late_at_their_rate_and_leave_other_streams_alone() {
+    let base = Impairment {
+        drop: 0.1,
+        delay: Duration::from_millis(2),
+        ..Impairment::NONE
+    };
+    let late = Impairment {
+        late: 0.25,
+        late_by: Duration::from_millis(30),
+        ..base
+    };
+    let mut plain = Decider::new(7, Direction::Up, base);
+    let mut with_late = Decider::new(7, Direction::Up, late);
+    let n = 20_000;
+    let mut late_count = 0;
+    for _ in 0..n {
+        let (d, p) = (with_late.decide(), plain.decide());
+        if !p.drop {
+            assert_eq!(p.delay, Duration::from_millis(2), "{p:?}");
+        }
+        if d.drop {
+            continue;
+        }
+        assert!(
+            d.delay == Duration::from_millis(2) || d.delay == Duration::from_millis(32),
+            "{d:?}"
+        );
+        late_count += usize::from(d.delay == Duration::from_millis(32));
+    }
+    // 0.25 of the ~18 000 delivered: 4 500, binomial σ ≈ 58; 5σ either side.
+    let delivered = n as f64 * 0.9;
+    assert!(
+        (late_count as f64 - 0.25 * delivered).abs() < 300.0,
+        "{late_count} late of about {delivered}"
+    );
+    // With `late` = 0 the stream stays the four-draw stream whatever `late_by` says.
+    let mut a = Decider::new(9, Direction::Down, base);
+    let mut b = Decider::new(
+        9,
+        Direction::Down,
+        Impairment {
+            late_by: Duration::from_secs(1),
+            ..base
+        },
+    );
+    for _ in 0..1000 {
+        assert_eq!(a.decide(), b.decide());
+    }
 }

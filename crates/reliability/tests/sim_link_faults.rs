@@ -251,6 +251,7 @@ fn lockstep_through_loss_duplication_and_reordering_equals_the_clean_run_bit_for
         reorder: 0.02,
         delay: Duration::ZERO,
         jitter: Duration::from_micros(500),
+        ..Impairment::NONE
     };
     let (flight, truth, plant, ap) =
         lockstep_paper(dir.path(), "impaired", duration_s, Some((imp, 3)));

@@ -4,7 +4,8 @@
 mod run_support;
 
 use dobc::Law;
-use run_support::{LossyRelay, assert_times_are_k_dt, bins, paper_path, times};
+use netem::{Config, Impairment, Proxy};
+use run_support::{assert_times_are_k_dt, bins, paper_path, times};
 use scenario::Scenario;
 use sil::run::{FLIGHT_FILE, FlightOptions, TRUTH_FILE, fly};
 use std::sync::{Arc, Mutex};
@@ -68,18 +69,28 @@ fn lost_and_late_datagrams_neither_deadlock_nor_skew_the_sim_clock() {
     )
     .unwrap();
 
-    // Through a relay that drops about one datagram in 211 and holds about one in 997 for
-    // 30 ms, each way independently. 30 ms is longer than the resend timeout (5 ms asked; the
-    // kernel rounds socket timeouts up to its tick, measured 10–13 ms here), so a held
-    // datagram arrives after its resent copy: a late answer, or a late sample.
-    let relay: Arc<Mutex<Option<LossyRelay>>> = Arc::new(Mutex::new(None));
+    // Through netem, each way independently: drop about one datagram in 211, and deliver about
+    // one in 997 30 ms late. 30 ms is longer than the resend timeout (5 ms asked; the kernel
+    // rounds socket timeouts up to its tick, measured 10–13 ms here), so a late datagram
+    // arrives after its resent copy and the step after it: a late answer, or a late sample.
+    let relay: Arc<Mutex<Option<Proxy>>> = Arc::new(Mutex::new(None));
     let slot = relay.clone();
     let mut options = FlightOptions::lockstep(&scenario);
     options.plant_args = vec!["--resend-timeout-ms".into(), "5".into()];
     options.relay = Some(Arc::new(move |plant| {
-        let r = LossyRelay::start(plant, 211, 997, Duration::from_millis(30))?;
-        let front = r.front;
-        *slot.lock().unwrap() = Some(r);
+        let lossy = Impairment {
+            drop: 1.0 / 211.0,
+            late: 1.0 / 997.0,
+            late_by: Duration::from_millis(30),
+            ..Impairment::NONE
+        };
+        let p = Proxy::start(Config {
+            seed: 211,
+            ..Config::transparent("127.0.0.1:0".parse().expect("addr"), plant).both(lossy)
+        })
+        .map_err(|e| std::io::Error::other(e.to_string()))?;
+        let front = p.local_addr();
+        *slot.lock().unwrap() = Some(p);
         Ok(front)
     }));
     let lossy = dir.path().join("lossy");
@@ -92,16 +103,9 @@ fn lost_and_late_datagrams_neither_deadlock_nor_skew_the_sim_clock() {
         &options,
     )
     .expect("completes through a lossy link");
-    let relay = relay.lock().unwrap().take().unwrap();
-    let dropped = relay
-        .stats
-        .dropped
-        .load(std::sync::atomic::Ordering::Relaxed);
-    let delayed = relay
-        .stats
-        .delayed
-        .load(std::sync::atomic::Ordering::Relaxed);
-    drop(relay);
+    let stats = relay.lock().unwrap().take().unwrap().stop();
+    let dropped = stats.up.dropped + stats.down.dropped;
+    let delayed = stats.up.delayed + stats.down.delayed;
 
     // The loss happened: ~25 000 datagrams each way → ~240 dropped, ~50 delayed in all.
     assert!(
