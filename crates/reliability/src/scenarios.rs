@@ -2,52 +2,18 @@
 
 use std::path::{Path, PathBuf};
 
-/// A hover at 1 m on the paper's model (eq. 1/7), no noise: the vehicle starts at rest at
-/// h = 1 m, level, and holds there; motor 2 loses 30 % of its commanded force abruptly at
-/// 2 s (so the loop has something to do). `duration_s` of sim time at 1 kHz.
+/// `scenarios/hover.toml` (hold 1 m, level, on the paper's model, 1 kHz; motor 2 loses 30 % of
+/// its commanded force abruptly at 2 s, so the loop has something to do) with `duration_s` of
+/// sim time, written into `dir`.
 pub fn hover(dir: &Path, duration_s: f64) -> PathBuf {
-    let text = format!(
-        r#"name = "hover"
-description = "Hold 1 m, level, on the paper's model; no faults (reliability tests)."
-output = "normalized_force"
-
-[vehicle]
-preset = "paper"
-
-[plant]
-model = "paper"
-
-[controller]
-k1 = [2.0, 2.0, 0.1, 2.0]
-k2 = [2.0, 2.0, 0.1, 2.0]
-a = [10.0, 10.0, 10.0, 10.0]
-rate_hz = 1000.0
-
-[sim]
-duration_s = {duration_s}
-
-[initial]
-h_m = 1.0
-
-[reference.phi_rad]
-terms = []
-[reference.theta_rad]
-terms = []
-[reference.psi_rad]
-terms = []
-[reference.h_m]
-terms = [{{ amp = 1.0 }}]
-
-[[fault]]
-motor = 2
-kind = "partial"
-fraction = 0.3
-start_s = 2.0
-ramp_s = 0.0
-"#
-    );
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/hover.toml");
+    let text = std::fs::read_to_string(&shipped).expect("scenarios/hover.toml is readable");
+    let mut t: toml::Table = text.parse().expect("scenarios/hover.toml is TOML");
+    let mut sim = t["sim"].as_table().cloned().expect("[sim] in hover.toml");
+    sim.insert("duration_s".into(), duration_s.into());
+    t.insert("sim".into(), sim.into());
     let p = dir.join("hover.toml");
-    std::fs::write(&p, text).expect("writing hover.toml");
+    std::fs::write(&p, toml::to_string(&t).expect("serialises")).expect("writing hover.toml");
     p
 }
 
