@@ -111,11 +111,7 @@ fn gcs_links(urls: &[String]) -> anyhow::Result<Vec<Endpoint>> {
 }
 
 fn seconds(name: &str, v: f64) -> anyhow::Result<Duration> {
-    anyhow::ensure!(
-        v.is_finite() && v >= 0.0,
-        "--{name} must be a finite number ≥ 0, got {v}"
-    );
-    Ok(Duration::from_secs_f64(v))
+    rt::process::seconds_arg(name, v).map_err(anyhow::Error::msg)
 }
 
 fn parse_origin(text: &str) -> anyhow::Result<GeoOrigin> {
@@ -141,7 +137,7 @@ fn parse_origin(text: &str) -> anyhow::Result<GeoOrigin> {
     })
 }
 
-fn run(args: Args) -> anyhow::Result<ExitCode> {
+fn run(args: Args, shutdown: &rt::Shutdown) -> anyhow::Result<ExitCode> {
     let scenario = match &args.scenario {
         Some(path) => Scenario::load(path).context("refused scenario")?,
         None => Scenario::paper(),
@@ -192,7 +188,6 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(dir) = &args.log_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let shutdown = rt::Shutdown::install().context("installing signal handlers")?;
     eprintln!(
         "autopilot: scenario `{}` ({}), {} at {rate_hz} Hz, DOBC_EN={}, sim link {}",
         scenario.name,
@@ -221,7 +216,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
                 .map_or_else(|| "not persisted".to_string(), |p| p.display().to_string()),
         );
     }
-    let summary = autopilot::run(&scenario, &options, &shutdown)?;
+    let summary = autopilot::run(&scenario, &options, shutdown)?;
     eprintln!(
         "autopilot: {:?}: {} steps to t = {} s in {:.3} s wall ({:.1}x real time), {} repeated samples answered from cache, \
          {} stale, {} clock gaps, {} refused, {} dropped at framing, cpu {:.3} s",
@@ -261,11 +256,6 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("autopilot: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    let args = Args::parse();
+    rt::process::main("autopilot", |shutdown| run(args, shutdown))
 }

@@ -56,7 +56,15 @@ impl Endpoint {
         })?;
         let scheme = match prefix {
             "udpin" => Scheme::UdpIn,
-            "udpout" | "udp" => Scheme::UdpOut,
+            "udpout" => Scheme::UdpOut,
+            // pymavlink reads `udp:` as listening, MAVSDK's `udp://` listens too, and older
+            // tools send: no reading is safe, so the user says which.
+            "udp" => {
+                return Err(invalid(
+                    "`udp:` is ambiguous (pymavlink listens, other tools send): write `udpin:` \
+                     to listen on HOST:PORT or `udpout:` to send to it",
+                ));
+            }
             "tcpin" => Scheme::TcpIn,
             "tcpout" | "tcp" => Scheme::TcpOut,
             _ => {
@@ -147,5 +155,18 @@ mod tests {
             let err = Endpoint::parse(bad).unwrap_err().to_string();
             assert!(err.contains(bad), "{err}");
         }
+    }
+
+    #[test]
+    fn ambiguous_udp_is_refused_with_both_spellings_named() {
+        let err = Endpoint::parse("udp:127.0.0.1:14550")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("udp:127.0.0.1:14550")
+                && err.contains("udpin:")
+                && err.contains("udpout:"),
+            "{err}"
+        );
     }
 }

@@ -64,14 +64,10 @@ struct Args {
 }
 
 fn seconds(name: &str, v: f64) -> anyhow::Result<Duration> {
-    anyhow::ensure!(
-        v.is_finite() && v >= 0.0,
-        "--{name} must be a finite number ≥ 0, got {v}"
-    );
-    Ok(Duration::from_secs_f64(v))
+    rt::process::seconds_arg(name, v).map_err(anyhow::Error::msg)
 }
 
-fn run(args: Args) -> anyhow::Result<ExitCode> {
+fn run(args: Args, shutdown: &rt::Shutdown) -> anyhow::Result<ExitCode> {
     let scenario = match &args.scenario {
         Some(path) => Scenario::load(path).context("refused scenario")?,
         None => Scenario::paper(),
@@ -109,7 +105,6 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         spin: Duration::from_micros(args.spin_us),
         truth_log: args.truth_log.clone(),
     };
-    let shutdown = rt::Shutdown::install().context("installing signal handlers")?;
     eprintln!(
         "plant-sim: scenario `{}` ({}), {} at {} Hz, {}",
         scenario.name,
@@ -122,7 +117,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         scenario.rate_hz,
         steps.map_or_else(|| "until stopped".to_string(), |n| format!("{n} steps")),
     );
-    let summary = plant_sim::run(&scenario, &options, &shutdown)?;
+    let summary = plant_sim::run(&scenario, &options, shutdown)?;
     eprintln!(
         "plant-sim: {:?}: {} samples to t = {} s in {:.3} s wall ({:.1}x real time), {} resends, {} stale answers, \
          {} refused, {} dropped at framing, cpu {:.3} s",
@@ -154,11 +149,6 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("plant-sim: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    let args = Args::parse();
+    rt::process::main("plant-sim", |shutdown| run(args, shutdown))
 }

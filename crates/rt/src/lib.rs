@@ -8,6 +8,10 @@
 //! - [`Histogram`]: microsecond-resolution latency statistics without allocation per sample.
 //! - [`Shutdown`]: a flag set by SIGINT/SIGTERM.
 //! - [`cpu_time_s`]: this process's CPU time.
+//! - [`process`]: the start-up of the `autopilot` and `plant-sim` binaries (die with `sil`, pin
+//!   to a CPU, the shutdown flag, the error line).
+
+pub mod process;
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -53,7 +53,12 @@ pub struct RunArgs {
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// Lockstep pacing: at most X times real time (0 = as fast as possible).
-    #[arg(long, default_value_t = 0.0, value_name = "X")]
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        value_name = "X",
+        allow_negative_numbers = true
+    )]
     pub speed: f64,
     /// Real time: plant-sim steps on the wall clock, the autopilot runs its own fixed-rate
     /// loop on the latest state.
@@ -76,7 +81,8 @@ pub struct RunArgs {
     /// wake each other ~25 000 times per simulated second (docs/performance.md).
     #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = clap::value_parser!(i8).range(-20..=19))]
     pub nice: Option<i8>,
-    /// Pin both processes to this CPU (through `taskset -c`). Lockstep default: both on one
+    /// Pin both processes to this CPU (each pins itself with `sched_setaffinity` at start; an
+    /// error if the kernel refuses). Lockstep default: both on one
     /// CPU chosen from sil's PID, because on an idle VM a wake-up across CPUs costs ~90 µs
     /// (the idle CPU's exit) and on one CPU it is a plain context switch: measured 10× vs 90×
     /// real time (docs/performance.md).
@@ -88,15 +94,27 @@ pub struct RunArgs {
 }
 
 /// The CPU both lockstep processes share by default: chosen from this process's PID so that
-/// parallel runs (a test suite) spread over the CPUs. `None` when `taskset` is not installed.
+/// parallel runs (a test suite) spread over the CPUs.
 pub fn default_lockstep_cpu() -> Option<usize> {
-    let n = std::thread::available_parallelism().map_or(1, |n| n.get());
-    Path::new(TASKSET)
-        .exists()
-        .then(|| std::process::id() as usize % n)
+    Some(std::process::id() as usize % rt::process::available_cpus())
 }
 
-const TASKSET: &str = "/usr/bin/taskset";
+/// A command for one of `sil`'s children: it dies with this process (`rt::process::start`
+/// in the child asks for `PR_SET_PDEATHSIG`; the thread that spawns it waits for it).
+pub(crate) fn child_command(program: impl AsRef<std::ffi::OsStr>) -> Command {
+    let mut c = Command::new(program);
+    c.env(rt::process::PARENT_PID_ENV, std::process::id().to_string());
+    c
+}
+
+/// Refuses a `--speed` outside [0, ∞) with the valid range.
+pub(crate) fn check_speed(speed: f64) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        speed.is_finite() && speed >= 0.0,
+        "--speed {speed}: must be a finite number ≥ 0 (times real time; 0 = as fast as the machine goes)"
+    );
+    Ok(())
+}
 
 /// Maps plant-sim's address to the address the autopilot is told to send to (tests put a
 /// lossy relay in between).
@@ -123,7 +141,7 @@ pub struct FlightOptions {
     pub rt_priority: Option<u8>,
     /// Run both at this niceness (`nice -n N`).
     pub nice: Option<i8>,
-    /// Pin both to this CPU (`taskset -c N`).
+    /// Pin both to this CPU (each child pins itself: `rt::process::CPU_ENV`).
     pub cpu: Option<usize>,
 }
 
@@ -324,23 +342,24 @@ pub fn fly(
     // the PID the guard holds is the program's.
     let command = |program: &Path| {
         let mut prefix: Vec<String> = Vec::new();
-        if let Some(cpu) = options.cpu {
-            prefix.extend([TASKSET.into(), "-c".into(), cpu.to_string()]);
-        }
         if let Some(p) = options.rt_priority {
             prefix.extend(["chrt".into(), "-f".into(), p.to_string()]);
         }
         if let Some(n) = options.nice {
             prefix.extend(["nice".into(), "-n".into(), n.to_string()]);
         }
-        match prefix.split_first() {
+        let mut c = match prefix.split_first() {
             Some((first, rest)) => {
-                let mut c = Command::new(first);
+                let mut c = child_command(first);
                 c.args(rest).arg(program);
                 c
             }
-            None => Command::new(program),
+            None => child_command(program),
+        };
+        if let Some(cpu) = options.cpu {
+            c.env(rt::process::CPU_ENV, cpu.to_string());
         }
+        c
     };
     let mut plant_cmd = command(&bins.plant_sim);
     plant_cmd
@@ -642,11 +661,15 @@ pub fn run_and_report(
 /// Entry point of `sil run`.
 pub fn main(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let scenario = Scenario::load(&args.scenario).context("refused scenario")?;
-    anyhow::ensure!(
-        args.speed.is_finite() && args.speed >= 0.0,
-        "--speed must be ≥ 0, got {}",
-        args.speed
-    );
+    check_speed(args.speed)?;
+    if let Some(cpu) = args.cpu {
+        let n = rt::process::available_cpus();
+        anyhow::ensure!(
+            cpu < n,
+            "--cpu {cpu}: this machine lets sil use CPUs 0..={} (or --no-pin)",
+            n - 1
+        );
+    }
     anyhow::ensure!(
         !(args.realtime && args.speed > 0.0),
         "--speed paces lockstep; --realtime runs at 1x"

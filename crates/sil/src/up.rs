@@ -38,7 +38,12 @@ pub struct UpArgs {
     pub scenario: Option<PathBuf>,
     /// Sim speed: the lockstep is paced at X times real time (0 = as fast as the machine
     /// goes).
-    #[arg(long, default_value_t = 1.0, value_name = "X")]
+    #[arg(
+        long,
+        default_value_t = 1.0,
+        value_name = "X",
+        allow_negative_numbers = true
+    )]
     pub speed: f64,
     /// Real time instead of lockstep: plant-sim steps on the wall clock, the autopilot runs
     /// its own fixed-rate loop (--speed does not apply).
@@ -102,11 +107,7 @@ fn wait_both(a: &mut ChildGuard, b: &mut ChildGuard, grace: Duration) {
 
 /// Runs `sil up` until SIGINT/SIGTERM or until one of the processes ends.
 pub fn main(args: &UpArgs) -> anyhow::Result<ExitCode> {
-    anyhow::ensure!(
-        args.speed.is_finite() && args.speed >= 0.0,
-        "--speed must be ≥ 0, got {}",
-        args.speed
-    );
+    crate::run::check_speed(args.speed)?;
     let shutdown = rt::Shutdown::install().context("installing signal handlers")?;
     let bins = match &args.bin_dir {
         Some(dir) => Binaries::in_dir(dir)?,
@@ -131,7 +132,7 @@ pub fn main(args: &UpArgs) -> anyhow::Result<ExitCode> {
         .unwrap_or_else(|| log_dir.join("params.txt"));
     let (plant_log, autopilot_log) = (log_dir.join("plant-sim.log"), log_dir.join("autopilot.log"));
 
-    let mut plant_cmd = Command::new(&bins.plant_sim);
+    let mut plant_cmd = crate::run::child_command(&bins.plant_sim);
     plant_cmd
         .args(["--sim", &args.sim])
         .arg("--scenario")
@@ -152,7 +153,7 @@ pub fn main(args: &UpArgs) -> anyhow::Result<ExitCode> {
     let (mut plant, addr) =
         crate::run::start_plant_sim(&mut plant_cmd, &bins.plant_sim, &plant_log)?;
 
-    let mut autopilot_cmd = Command::new(&bins.autopilot);
+    let mut autopilot_cmd = crate::run::child_command(&bins.autopilot);
     autopilot_cmd
         .arg("--sim")
         .arg(format!("udpout:{addr}"))

@@ -1,0 +1,68 @@
+//! Command-line values out of range are refused before anything starts, with the valid range
+//! in the message: what a new user typed (`--cpu 99`, `--speed -1`, `--gcs udp:…`) and what
+//! they were told.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn sil(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sil"))
+        .args(args)
+        .output()
+        .expect("sil runs")
+}
+
+fn refused(out: &Output) -> String {
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(out.status.code(), Some(1), "exit code; stderr:\n{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
+}
+
+fn paper() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/paper.toml")
+        .display()
+        .to_string()
+}
+
+#[test]
+fn a_cpu_the_machine_does_not_have_is_refused_with_the_range() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().display().to_string();
+    let err = refused(&sil(&["run", &paper(), "--out", &out_dir, "--cpu", "99"]));
+    assert!(
+        err.contains("--cpu 99") && err.contains("CPUs 0..="),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_negative_speed_is_refused_with_the_range_by_run_and_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().display().to_string();
+    for args in [
+        vec!["run", &paper(), "--out", &out_dir, "--speed", "-1"],
+        vec!["up", "--log-dir", &out_dir, "--speed", "-1"],
+    ] {
+        let err = refused(&sil(&args));
+        assert!(
+            err.contains("--speed -1") && err.contains("≥ 0"),
+            "{args:?}: {err}"
+        );
+    }
+}
+
+#[test]
+fn an_ambiguous_udp_gcs_link_is_refused_naming_udpin_and_udpout() {
+    let autopilot = Path::new(env!("CARGO_BIN_EXE_sil")).with_file_name("autopilot");
+    let out = Command::new(&autopilot)
+        .args(["--scenario", &paper(), "--gcs", "udp:127.0.0.1:14550"])
+        .output()
+        .unwrap_or_else(|e| panic!("{} runs (cargo build --bins): {e}", autopilot.display()));
+    let err = refused(&out);
+    assert!(
+        err.contains("udp:127.0.0.1:14550") && err.contains("udpin:") && err.contains("udpout:"),
+        "{err}"
+    );
+}
