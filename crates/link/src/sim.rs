@@ -492,6 +492,61 @@ pub enum FailureCommand {
     },
 }
 
+impl std::fmt::Display for Motors {
+    /// As users number them: "motor 2", "all motors".
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Motors::All => write!(f, "all motors"),
+            Motors::One(i) => write!(f, "motor {}", i + 1),
+        }
+    }
+}
+
+/// A fraction as a percentage to 0.1 % (a param4 of 0.3 arrives as the f32 0.30000001).
+fn percent(fraction: f64) -> String {
+    let p = (fraction * 1000.0).round() / 10.0;
+    if p.fract() == 0.0 {
+        format!("{p:.0} %")
+    } else {
+        format!("{p:.1} %")
+    }
+}
+
+impl std::fmt::Display for FailureCommand {
+    /// For logs: "motor 2: partial loss of 30 % of its commanded force, abrupt".
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FailureCommand::Clear { motors } => write!(f, "{motors}: faults cleared"),
+            FailureCommand::Inject {
+                motors,
+                kind,
+                ramp_s,
+            } => {
+                match kind {
+                    FaultKind::Total => write!(f, "{motors}: total loss")?,
+                    FaultKind::Partial { fraction } => write!(
+                        f,
+                        "{motors}: partial loss of {} of the commanded force",
+                        percent(*fraction)
+                    )?,
+                    FaultKind::Offset { bias_n, .. } => {
+                        write!(f, "{motors}: loss of {bias_n:.3} N")?
+                    }
+                }
+                if *ramp_s > 0.0 {
+                    write!(
+                        f,
+                        ", ramped in over {} s",
+                        (ramp_s * 1000.0).round() / 1000.0
+                    )
+                } else {
+                    write!(f, ", abrupt")
+                }
+            }
+        }
+    }
+}
+
 /// Fraction of the commanded force lost by a `FAILURE_TYPE_SLOW` injection that leaves
 /// param4 at NaN (MAVLink's "default" marker; MAVSDK's failure plugin always does).
 pub const DEFAULT_SLOW_FRACTION: f64 = 0.5;
@@ -1226,5 +1281,39 @@ mod tests {
                 MavResult::MAV_RESULT_UNSUPPORTED
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod failure_text {
+    use super::*;
+
+    #[test]
+    fn failure_commands_read_as_users_number_motors_with_rounded_fractions() {
+        let partial = FailureCommand::Inject {
+            motors: Motors::One(1),
+            kind: FaultKind::Partial {
+                fraction: f64::from(0.3f32),
+            },
+            ramp_s: 0.0,
+        };
+        assert_eq!(
+            partial.to_string(),
+            "motor 2: partial loss of 30 % of the commanded force, abrupt"
+        );
+        let total = FailureCommand::Inject {
+            motors: Motors::All,
+            kind: FaultKind::Total,
+            ramp_s: f64::from(1.5f32),
+        };
+        assert_eq!(
+            total.to_string(),
+            "all motors: total loss, ramped in over 1.5 s"
+        );
+        let clear = FailureCommand::Clear {
+            motors: Motors::One(3),
+        };
+        assert_eq!(clear.to_string(), "motor 4: faults cleared");
+        assert_eq!(percent(f64::from(0.125f32)), "12.5 %");
     }
 }

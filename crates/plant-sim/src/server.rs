@@ -19,7 +19,7 @@
 use crate::truth_log::{TruthLog, TruthRow};
 use anyhow::Context;
 use dobc::Vec4;
-use link::{ActuatorCommand, CommandOutcome, Endpoint, PlantIn, PlantLink, Wait};
+use link::{ActuatorCommand, CommandOutcome, Endpoint, LinkError, PlantIn, PlantLink, Wait};
 use plant::Plant;
 use plant::sensors::Sensors;
 use rt::{Histogram, Percentiles, Shutdown};
@@ -128,7 +128,7 @@ impl Sim<'_> {
                 Ok(cmd) => {
                     cmd.apply(self.plant.faults_mut(), t_s);
                     self.summary.failures_injected += 1;
-                    eprintln!("plant-sim: t = {t_s} s: applied {cmd:?}");
+                    eprintln!("plant-sim: t = {t_s} s: failure injected: {cmd}");
                     self.link.send_inject_ack(CommandOutcome::Accepted, from)?;
                 }
                 Err(e) => {
@@ -201,7 +201,18 @@ fn wait_for_autopilot(sim: &mut Sim<'_>, shutdown: &Shutdown) -> anyhow::Result<
 /// listening address on stdout first (`plant-sim: listening on ADDR`).
 pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyhow::Result<Summary> {
     let mut link =
-        PlantLink::open(&options.sim, options.connect_timeout).context("opening the sim link")?;
+        PlantLink::open(&options.sim, options.connect_timeout).map_err(|e| match &e {
+            LinkError::Io { op: "bind", source, .. }
+                if source.kind() == std::io::ErrorKind::AddrInUse =>
+            {
+                anyhow::anyhow!(
+                    "port {} in use: another `sil up` or plant-sim? give this one another port \
+                     (`--sim udpin:127.0.0.1:0` picks a free one)",
+                    options.sim.addr.port()
+                )
+            }
+            _ => anyhow::Error::new(e).context("opening the sim link"),
+        })?;
     link.transport().set_spin(options.spin);
     if let Some(addr) = link.transport().local_addr() {
         println!("plant-sim: listening on {addr}");

@@ -734,12 +734,23 @@ pub(crate) fn start_plant_sim(
             }
         }
     });
-    let addr = rx.recv_timeout(Duration::from_secs(20)).with_context(|| {
-        format!(
+    let addr = match rx.recv_timeout(Duration::from_secs(20)) {
+        Ok(addr) => addr,
+        // Its stdout closed: it exited, and its last log line says why (a busy port, a
+        // refused scenario).
+        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+            let status = plant.child_mut().and_then(|c| c.wait().ok());
+            bail!(
+                "plant-sim stopped before it was listening ({}); its log:\n{}",
+                status.map_or_else(|| "status unknown".to_string(), |s| s.to_string()),
+                tail(plant_log, 20)
+            )
+        }
+        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => bail!(
             "plant-sim did not report its address within 20 s; its log:\n{}",
             tail(plant_log, 20)
-        )
-    })?;
+        ),
+    };
     let addr = addr
         .parse()
         .with_context(|| format!("plant-sim reported `{addr}`"))?;

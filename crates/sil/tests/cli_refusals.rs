@@ -66,3 +66,28 @@ fn an_ambiguous_udp_gcs_link_is_refused_naming_udpin_and_udpout() {
         "{err}"
     );
 }
+
+#[test]
+fn a_busy_sim_port_is_named_with_a_way_out() {
+    // The port another `sil up` would hold, held here by a plain socket.
+    let holder = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let port = holder.local_addr().unwrap().port();
+    let dir = tempfile::tempdir().unwrap();
+    let log_dir = dir.path().display().to_string();
+    let sim = format!("udpin:127.0.0.1:{port}");
+    let out = sil(&[
+        "up",
+        "--sim",
+        &sim,
+        "--gcs",
+        "udpin:127.0.0.1:0",
+        "--log-dir",
+        &log_dir,
+    ]);
+    let err = refused(&out);
+    assert!(
+        err.contains(&format!("port {port} in use")) && err.contains("udpin:127.0.0.1:0"),
+        "{err}"
+    );
+    assert!(!err.contains("channel is empty"), "{err}");
+}
