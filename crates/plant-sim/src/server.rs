@@ -309,9 +309,13 @@ fn lockstep(
         let observed = sim.sensors.observe_state(&truth.state);
         let sensor_sample = sim.sensors.sample(&truth);
         if options.speed > 0.0 {
+            // Pacing a lockstep needs the average rate, not each step's instant: the deadlines
+            // are absolute, so a late wake-up (timer slack, ~50 µs) does not accumulate, and the
+            // flight is the same whenever a step runs. So sleep without the final spin, which
+            // cost an idle `sil up` 20 % of a core at 1 kHz (docs/performance.md).
             rt::sleep_until(
                 start + Duration::from_secs_f64(t_s / options.speed),
-                rt::DEFAULT_SPIN_MARGIN,
+                Duration::ZERO,
             );
         }
         sim.send_sample(time_usec, &observed, &sensor_sample)?;
