@@ -216,6 +216,22 @@ pub fn load_params(
                     path.display(),
                     report.applied
                 ));
+                // What the file changed from the scenario's values, so that a `DOBC_EN 0` left
+                // by an earlier session does not fly plain backstepping unnoticed.
+                let (start, _) = initial_params(scenario, law);
+                let changed: Vec<String> = params
+                    .iter()
+                    .zip(start.iter())
+                    .filter(|((_, _, v), (_, _, v0))| v.to_bits() != v0.to_bits())
+                    .map(|((_, def, v), (_, _, v0))| format!("{}={v} (scenario: {v0})", def.name))
+                    .collect();
+                if !changed.is_empty() {
+                    problems.push(format!(
+                        "{}: differs from the scenario: {}",
+                        path.display(),
+                        changed.join(", ")
+                    ));
+                }
             }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
                 problems.push(format!(

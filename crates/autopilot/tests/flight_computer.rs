@@ -348,6 +348,14 @@ fn loading_the_parameter_file_sweeps_temporaries_of_killed_writers() {
         Some(0.0),
         "the real file was not the one read"
     );
+    // A law switched off in an earlier session is said at start, not flown silently.
+    assert!(
+        problems
+            .iter()
+            .any(|p| p.contains("differs from the scenario")
+                && p.contains("DOBC_EN=0 (scenario: 1)")),
+        "{problems:?}"
+    );
 }
 
 /// The OFFBOARD keep-alive with two streams (attitude and a climb rate) when the lockstep runs

@@ -202,9 +202,9 @@ fn wait_for_autopilot(sim: &mut Sim<'_>, shutdown: &Shutdown) -> anyhow::Result<
 pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyhow::Result<Summary> {
     let mut link =
         PlantLink::open(&options.sim, options.connect_timeout).map_err(|e| match &e {
-            LinkError::Io { op: "bind", source, .. }
-                if source.kind() == std::io::ErrorKind::AddrInUse =>
-            {
+            LinkError::Io {
+                op: "bind", source, ..
+            } if source.kind() == std::io::ErrorKind::AddrInUse => {
                 anyhow::anyhow!(
                     "port {} in use: another `sil up` or plant-sim? give this one another port \
                      (`--sim udpin:127.0.0.1:0` picks a free one)",
