@@ -1,7 +1,7 @@
 //! The flight computer with ground-station requests, in one process and without sockets
 //! (`link::gcs::Loopback`), flying the rigid body of `sil up`'s built-in scenario.
 
-use autopilot::gcs_bridge::{FlightComputer, Start, initial_params};
+use autopilot::flight_computer::{FlightComputer, Start, initial_params};
 use dobc::Law;
 use link::gcs::{Event, Loopback, Px4Mode, Request, Setpoint, Snapshot, VehicleCommand};
 use link::{CommandOutcome, FailureCommand, Motors};
@@ -335,7 +335,7 @@ fn loading_the_parameter_file_sweeps_temporaries_of_killed_writers() {
     std::fs::write(&stale, "DOBC_EN 1\nhalf a li").unwrap();
 
     let (params, problems) =
-        autopilot::gcs_bridge::load_params(&scenario, Law::Dobc, Some(&path)).unwrap();
+        autopilot::flight_computer::load_params(&scenario, Law::Dobc, Some(&path)).unwrap();
     assert!(!stale.exists(), "stale temporary kept: {problems:?}");
     assert!(
         problems
@@ -347,6 +347,14 @@ fn loading_the_parameter_file_sweeps_temporaries_of_killed_writers() {
         params.get("DOBC_EN"),
         Some(0.0),
         "the real file was not the one read"
+    );
+    // A law switched off in an earlier session is said at start, not flown silently.
+    assert!(
+        problems
+            .iter()
+            .any(|p| p.contains("differs from the scenario")
+                && p.contains("DOBC_EN=0 (scenario: 1)")),
+        "{problems:?}"
     );
 }
 

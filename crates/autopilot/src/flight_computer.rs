@@ -1,7 +1,8 @@
 //! The flight computer with ground stations: `fcs` (modes, shaper, fault detector, parameters)
 //! around the paper's controller, driven by requests from the GCS links and reporting to them.
 //!
-//! Each control step ([`FlightComputer::step`], same contract as [`crate::Pilot::step`]):
+//! Each control step ([`FlightComputer::step`]: the state sample as received and the autopilot's
+//! time in, a [`ControlStep`] out; no I/O, no clock read):
 //!
 //! 1. [`fcs::modes::FlightControl::step`] with the measured state → the C² reference
 //!    (takeoff, hold, OFFBOARD setpoints and land all go through `fcs::shaper`; AUTO.MISSION
@@ -21,7 +22,6 @@
 //! [`FlightComputer::plant_ack`]).
 
 use crate::flight_log::ModeColumns;
-use crate::pilot::PilotStep;
 use dobc::kinematics::{RigidState, paper_state};
 use dobc::{Dobc, Law, Model, State, StepStatus, Vec4, Vehicle};
 use fcs::detector::{DetectorParams, FaultDetector};
@@ -37,7 +37,24 @@ use scenario::{OutputMapping, Scenario, Trajectory};
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
-// reliability (issue 5): silent/restarted plant, sim-link drop reports.
+/// What one control step computed (the flight log row and the actuator message).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlStep {
+    /// Autopilot time of the step [s].
+    pub t_s: f64,
+    /// The state as received, in the paper's coordinates.
+    pub state: State,
+    /// The reference and its derivatives at `t_s`.
+    pub reference: dobc::Reference,
+    /// Observer and law outputs.
+    pub status: StepStatus,
+    /// Normalised command per motor (output mapping of the limited forces).
+    pub controls: [f64; 4],
+    /// Motors armed.
+    pub armed: bool,
+}
+
+// Sim-link health (docs/reliability.md): silent/restarted plant, sim-link drop reports.
 mod sim_watch;
 pub use sim_watch::{DROP_REPORT_PERIOD, RESTART_AFTER, SILENT_ANNOUNCE_PERIOD};
 
@@ -82,7 +99,7 @@ pub struct FlightComputer {
     /// clock) and when it was last applied (autopilot clock). Kept per kind so that a tool
     /// streaming both (attitude and a climb rate) keeps both alive.
     last_setpoint: [Option<(modes::Setpoint, Instant, f64)>; 2],
-    sim_watch: sim_watch::SimWatch, // reliability: gcs_bridge/sim_watch.rs
+    sim_watch: sim_watch::SimWatch, // reliability: flight_computer/sim_watch.rs
 }
 
 fn fcs_severity(s: fcs::text::Severity) -> Severity {
@@ -199,6 +216,22 @@ pub fn load_params(
                     path.display(),
                     report.applied
                 ));
+                // What the file changed from the scenario's values, so that a `DOBC_EN 0` left
+                // by an earlier session does not fly plain backstepping unnoticed.
+                let (start, _) = initial_params(scenario, law);
+                let changed: Vec<String> = params
+                    .iter()
+                    .zip(start.iter())
+                    .filter(|((_, _, v), (_, _, v0))| v.to_bits() != v0.to_bits())
+                    .map(|((_, def, v), (_, _, v0))| format!("{}={v} (scenario: {v0})", def.name))
+                    .collect();
+                if !changed.is_empty() {
+                    problems.push(format!(
+                        "{}: differs from the scenario: {}",
+                        path.display(),
+                        changed.join(", ")
+                    ));
+                }
             }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
                 problems.push(format!(
@@ -456,12 +489,12 @@ impl FlightComputer {
     }
 
     /// The OFFBOARD stream is a ground station's liveness, and GCS liveness is measured on
-    /// the wall clock (interface.md): when the lockstep runs faster than real time, a tool
+    /// the wall clock (docs/interface.md): when the lockstep runs faster than real time, a tool
     /// streaming at 20 Hz wall sends only 20 / speed setpoints per autopilot second, and
     /// `fcs`'s `COM_OF_LOSS_T` (autopilot clock) would trip although the stream is alive.
     /// So while the last setpoint is younger than `COM_OF_LOSS_T` of wall time, it is
     /// re-applied every twentieth of `COM_OF_LOSS_T` of autopilot time, stamped with its wall
-    /// age (reliability, issue 5: stamped "now", the fallback came up to 2 × `COM_OF_LOSS_T`
+    /// age (docs/reliability.md; stamped "now", the fallback came up to 2 × `COM_OF_LOSS_T`
     /// after the last setpoint; stamped with its age it comes `COM_OF_LOSS_T` of wall time
     /// after it, within a twentieth, whatever the sim speed).
     ///
@@ -526,7 +559,7 @@ impl FlightComputer {
     }
 
     /// One control step at autopilot time `t_s` with the state `state` as received.
-    pub fn step(&mut self, t_s: f64, state: &RigidState) -> PilotStep {
+    pub fn step(&mut self, t_s: f64, state: &RigidState) -> ControlStep {
         if !self.sim_watch.heard_externally() {
             self.last_sample_at = Some(Instant::now()); // reliability: else sim_state_heard
         }
@@ -605,7 +638,7 @@ impl FlightComputer {
                 0.0
             }
         });
-        PilotStep {
+        ControlStep {
             t_s,
             state: out.control_state,
             reference: out.reference,
