@@ -83,7 +83,13 @@ pub struct FlightComputer {
     /// streaming both (attitude and a climb rate) keeps both alive.
     last_setpoint: [Option<(modes::Setpoint, Instant, f64)>; 2],
     sim_watch: sim_watch::SimWatch, // reliability: gcs_bridge/sim_watch.rs
+    /// STATUSTEXTs sent since the last [`FlightComputer::take_statustexts`] (for the flight
+    /// ULog; at most `STATUSTEXT_KEPT`, later ones are not kept).
+    statustexts: Vec<(Severity, fcs::text::Text)>,
 }
+
+/// STATUSTEXTs kept between two [`FlightComputer::take_statustexts`].
+const STATUSTEXT_KEPT: usize = 64;
 
 fn fcs_severity(s: fcs::text::Severity) -> Severity {
     use fcs::text::Severity as S;
@@ -262,6 +268,7 @@ impl FlightComputer {
             last_armed: start == Start::Mission,
             last_setpoint: [None; 2],
             sim_watch: sim_watch::SimWatch::default(), // reliability
+            statustexts: Vec::with_capacity(STATUSTEXT_KEPT),
         }
     }
 
@@ -290,6 +297,16 @@ impl FlightComputer {
         }
     }
 
+    /// The fault detector's flag per motor.
+    pub fn motor_flagged(&self) -> [bool; 4] {
+        self.detector.flagged()
+    }
+
+    /// The STATUSTEXTs sent since the last call, oldest first.
+    pub fn take_statustexts(&mut self) -> std::vec::Drain<'_, (Severity, fcs::text::Text)> {
+        self.statustexts.drain(..)
+    }
+
     /// Armed now.
     pub fn armed(&self) -> bool {
         self.last_armed
@@ -305,7 +322,10 @@ impl FlightComputer {
         self.last_sample_at.is_some_and(|t| t.elapsed() <= limit)
     }
 
-    fn status(&self, severity: Severity, text: &fcs::text::Text) {
+    fn status(&mut self, severity: Severity, text: &fcs::text::Text) {
+        if self.statustexts.len() < STATUSTEXT_KEPT {
+            self.statustexts.push((severity, *text));
+        }
         if let Some(port) = &self.port {
             port.status_text(severity, text);
         }
@@ -519,6 +539,9 @@ impl FlightComputer {
     fn drain_notices(&mut self) {
         let Some(fc) = self.fc.as_mut() else { return };
         while let Some(n) = fc.pop_notice() {
+            if self.statustexts.len() < STATUSTEXT_KEPT {
+                self.statustexts.push((fcs_severity(n.severity), n.text));
+            }
             if let Some(port) = &self.port {
                 port.status_text(fcs_severity(n.severity), &n.text);
             }

@@ -9,14 +9,17 @@
 //! - [`pilot`]: one control step, pure.
 //! - [`runner`]: the lockstep and real-time loops, GCS telemetry, failure forwarding.
 //! - [`flight_log`]: the per-step CSV.
+//! - [`flight_ulog`]: the flight as a PX4 ULog (`flight.ulg`).
 //! - [`gcs_bridge`]: the flight computer with ground stations (`fcs` modes, shaper, detector,
 //!   parameters; GCS requests in, telemetry out).
 
 pub mod flight_log;
+pub mod flight_ulog;
 pub mod gcs_bridge;
 pub mod pilot;
 pub mod runner;
 
 pub use flight_log::{FLIGHT_LOG_COLUMNS, FlightLog, ModeColumns};
+pub use flight_ulog::FlightUlog;
 pub use pilot::{Pilot, PilotStep};
 pub use runner::{Ending, Options, Summary, run};

@@ -52,7 +52,8 @@ struct Args {
     /// without --log-dir); without --ground: none (a scenario run is reproducible).
     #[arg(long, value_name = "FILE")]
     params: Option<PathBuf>,
-    /// Directory for one .tlog per GCS link (and the default parameter file).
+    /// Directory for one .tlog per GCS link, the default parameter file, and the flight as a
+    /// PX4 ULog (DIR/flight.ulg unless --ulog names another file).
     #[arg(long, value_name = "DIR")]
     log_dir: Option<PathBuf>,
     /// DOBC_EN: 1 composite DOBC law (eq. 25), 0 plain backstepping (observer still runs).
@@ -64,6 +65,9 @@ struct Args {
     /// Per-step flight log (CSV).
     #[arg(long, value_name = "FILE")]
     flight_log: Option<PathBuf>,
+    /// The flight as a PX4 ULog file (docs/logs.md); default with --log-dir: LOG_DIR/flight.ulg.
+    #[arg(long, value_name = "FILE")]
+    ulog: Option<PathBuf>,
     /// Write a JSON summary of the run (counts, timing, CPU time) here.
     #[arg(long, value_name = "FILE")]
     summary: Option<PathBuf>,
@@ -161,6 +165,10 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             Law::Backstepping
         },
         flight_log: args.flight_log.clone(),
+        ulog: args
+            .ulog
+            .clone()
+            .or_else(|| args.log_dir.as_ref().map(|d| d.join("flight.ulg"))),
         gcs: gcs_links(&args.gcs)?,
         sim_timeout: seconds("sim-timeout", args.sim_timeout)?,
         end_linger: seconds("end-linger", args.end_linger)?,

@@ -20,6 +20,7 @@
 //! every case.
 
 use crate::flight_log::FlightLog;
+use crate::flight_ulog::FlightUlog;
 use crate::gcs_bridge::{FlightComputer, Start};
 use crate::pilot::PilotStep;
 use anyhow::Context;
@@ -47,6 +48,8 @@ pub struct Options {
     pub law: Law,
     /// Per-step flight log file.
     pub flight_log: Option<std::path::PathBuf>,
+    /// The flight as a PX4 ULog file (`crate::flight_ulog`).
+    pub ulog: Option<std::path::PathBuf>,
     /// GCS links.
     pub gcs: Vec<Endpoint>,
     /// Stop when the sim link has been silent this long (wall clock).
@@ -145,6 +148,7 @@ struct Flight<'a> {
     pilot: FlightComputer,
     link: AutopilotLink,
     log: Option<FlightLog<File>>,
+    ulog: Option<FlightUlog<File>>,
     gcs: Option<Gcs>,
     plant_stopping: bool,
     refusals_logged: u32,
@@ -177,7 +181,16 @@ impl Flight<'_> {
                     eprintln!("autopilot: dropped a sim-link message: {e}");
                 }
             }
-            AutopilotIn::Sensors(_) | AutopilotIn::Heartbeat | AutopilotIn::Ignored => {}
+            AutopilotIn::Sensors(s) => {
+                if let Some(u) = &mut self.ulog
+                    && u.px4_topics_due()
+                    && let Err(e) = u.sensors(&s)
+                {
+                    eprintln!("autopilot: writing the flight ULog: {e}");
+                    self.ulog = None;
+                }
+            }
+            AutopilotIn::Heartbeat | AutopilotIn::Ignored => {}
         }
         None
     }
@@ -207,6 +220,18 @@ impl Flight<'_> {
         if let Some(log) = &mut self.log {
             log.write(&step, time_s(sample.time_usec), self.pilot.mode_columns())
                 .context("writing the flight log")?;
+        }
+        if let Some(u) = &mut self.ulog {
+            let mode = self.pilot.mode_columns();
+            let flagged = self.pilot.motor_flagged();
+            let t_us = time_usec(step.t_s);
+            let mut result = u.step(&step, &sample.state, sample.time_usec, mode, flagged);
+            for (severity, text) in self.pilot.take_statustexts() {
+                result = result.and_then(|()| u.statustext(t_us, severity, text.as_str()));
+            }
+            result.context("writing the flight ULog")?;
+        } else {
+            self.pilot.take_statustexts();
         }
         self.summary.steps += 1;
         self.summary.sim_time_s = step.t_s;
@@ -428,11 +453,29 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         }
         None => None,
     };
+    let ulog = match &options.ulog {
+        Some(path) => {
+            let file =
+                File::create(path).with_context(|| format!("creating {}", path.display()))?;
+            Some(
+                FlightUlog::new(
+                    file,
+                    &scenario.name,
+                    options.rate_hz,
+                    scenario.model.vehicle().force_max_n,
+                    &params,
+                )
+                .with_context(|| format!("writing {}", path.display()))?,
+            )
+        }
+        None => None,
+    };
     let mut flight = Flight {
         options,
         pilot: FlightComputer::new(scenario, options.rate_hz, params, options.start, port),
         link,
         log,
+        ulog,
         gcs,
         plant_stopping: false,
         refusals_logged: 0,
@@ -469,6 +512,9 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
     };
     if let Some(log) = &mut flight.log {
         log.flush().context("flushing the flight log")?;
+    }
+    if let Some(u) = &mut flight.ulog {
+        u.flush().context("flushing the flight ULog")?;
     }
     let s = &mut flight.summary;
     s.ending = ending;

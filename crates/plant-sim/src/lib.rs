@@ -10,4 +10,4 @@ pub mod server;
 pub mod truth_log;
 
 pub use server::{Ending, Options, Summary, run};
-pub use truth_log::{TRUTH_LOG_COLUMNS, TruthLog, TruthRow};
+pub use truth_log::{TRUTH_LOG_COLUMNS, TruthLog, TruthRow, TruthUlog};

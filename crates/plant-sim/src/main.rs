@@ -46,6 +46,9 @@ struct Args {
     /// Per-step truth log (CSV).
     #[arg(long, value_name = "FILE")]
     truth_log: Option<PathBuf>,
+    /// The truth as a PX4 ULog (docs/logs.md).
+    #[arg(long, value_name = "FILE")]
+    truth_ulog: Option<PathBuf>,
     /// Write a JSON summary of the run (counts, speed, CPU time) here.
     #[arg(long, value_name = "FILE")]
     summary: Option<PathBuf>,
@@ -108,6 +111,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         connect_timeout: seconds("connect-timeout", args.connect_timeout)?,
         spin: Duration::from_micros(args.spin_us),
         truth_log: args.truth_log.clone(),
+        truth_ulog: args.truth_ulog.clone(),
     };
     let shutdown = rt::Shutdown::install().context("installing signal handlers")?;
     eprintln!(

@@ -16,7 +16,7 @@
 //! Real time: steps on the wall clock at the scenario rate with absolute deadlines, holding the
 //! latest command received (the plant's initial command until the first arrives).
 
-use crate::truth_log::{TruthLog, TruthRow};
+use crate::truth_log::{TruthLog, TruthRow, TruthUlog};
 use anyhow::Context;
 use dobc::Vec4;
 use link::{ActuatorCommand, CommandOutcome, Endpoint, PlantIn, PlantLink, Wait};
@@ -49,6 +49,8 @@ pub struct Options {
     pub spin: Duration,
     /// Per-step truth log file.
     pub truth_log: Option<std::path::PathBuf>,
+    /// The truth as a PX4 ULog file (`crate::truth_log::TruthUlog`).
+    pub truth_ulog: Option<std::path::PathBuf>,
 }
 
 /// Why the run ended.
@@ -104,6 +106,7 @@ struct Sim<'a> {
     sensors: Sensors,
     link: PlantLink,
     log: Option<TruthLog<File>>,
+    ulog: Option<TruthUlog<File>>,
     summary: Summary,
     output: OutputMapping,
     force_max_n: f64,
@@ -156,7 +159,7 @@ impl Sim<'_> {
     /// row's `t_s` column is the sim time as on the wire (`time_usec` / 1e6), which is what the
     /// autopilot logs, so the two logs join exactly.
     fn write_row(&mut self, t_s: f64, force_cmd_n: &Vec4, armed: bool) -> anyhow::Result<()> {
-        if let Some(log) = &mut self.log {
+        if self.log.is_some() || self.ulog.is_some() {
             let truth = self.plant.truth();
             let faults = self.plant.faults();
             let row = TruthRow {
@@ -167,7 +170,12 @@ impl Sim<'_> {
                 delta_f_n: faults.delta_f(t_s, force_cmd_n),
                 armed,
             };
-            log.write(&row).context("writing the truth log")?;
+            if let Some(log) = &mut self.log {
+                log.write(&row).context("writing the truth log")?;
+            }
+            if let Some(u) = &mut self.ulog {
+                u.write(&row).context("writing the truth ULog")?;
+            }
         }
         self.summary.samples += 1;
         self.summary.sim_time_s = t_s;
@@ -215,7 +223,19 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         }
         None => None,
     };
+    let ulog = match &options.truth_ulog {
+        Some(path) => {
+            let file =
+                File::create(path).with_context(|| format!("creating {}", path.display()))?;
+            Some(
+                TruthUlog::new(file, &scenario.name, scenario.rate_hz)
+                    .with_context(|| format!("writing {}", path.display()))?,
+            )
+        }
+        None => None,
+    };
     let mut sim = Sim {
+        ulog,
         scenario,
         plant: scenario.build_plant(),
         sensors: Sensors::new(scenario.noise, scenario.seed),
@@ -267,6 +287,9 @@ fn finish(mut sim: Sim<'_>, start: Instant) -> anyhow::Result<Summary> {
     }
     if let Some(log) = &mut sim.log {
         log.flush().context("flushing the truth log")?;
+    }
+    if let Some(u) = &mut sim.ulog {
+        u.flush().context("flushing the truth ULog")?;
     }
     let s = &mut sim.summary;
     s.wall_s = start.elapsed().as_secs_f64();

@@ -116,3 +116,82 @@ impl<W: Write> TruthLog<W> {
         self.out.flush()
     }
 }
+
+/// The truth as a PX4 ULog (`truth.ulg`): `plant_truth` at every sample, PX4's
+/// `vehicle_attitude_groundtruth` and `vehicle_local_position_groundtruth` at about
+/// `ulog::schema::PX4_TOPIC_RATE_HZ` (topics: `ulog::schema::TRUTH_TOPICS`). Records are handed
+/// to the file every 0.1 s of sim time, whole. No allocation per row.
+#[derive(Debug)]
+pub struct TruthUlog<W: Write> {
+    w: ulog::Writer<W>,
+    ids: [ulog::MsgId; 3],
+    rows: u64,
+    px4_every: u64,
+    flush_every: u64,
+}
+
+impl<W: Write> TruthUlog<W> {
+    /// Writes the header, for a scenario named `scenario` sampled at `rate_hz`.
+    pub fn new(out: W, scenario: &str, rate_hz: f64) -> Result<Self, ulog::WriteError> {
+        use ulog::schema;
+        let mut w = ulog::Writer::new(out, 0)?;
+        w.info("sys_name", "ftquad plant-sim")?;
+        w.info("ver_sw", env!("CARGO_PKG_VERSION"))?;
+        w.info("ftquad_scenario", scenario)?;
+        for f in schema::TRUTH_TOPICS {
+            w.format(f)?;
+        }
+        let ids = [
+            w.subscribe(schema::PLANT_TRUTH.name, 0)?,
+            w.subscribe(schema::VEHICLE_ATTITUDE_GROUNDTRUTH.name, 0)?,
+            w.subscribe(schema::VEHICLE_LOCAL_POSITION_GROUNDTRUTH.name, 0)?,
+        ];
+        w.flush()?;
+        Ok(Self {
+            w,
+            ids,
+            rows: 0,
+            px4_every: schema::decimation(rate_hz, schema::PX4_TOPIC_RATE_HZ),
+            flush_every: schema::decimation(rate_hz, 10.0),
+        })
+    }
+
+    /// Appends one row.
+    pub fn write(&mut self, row: &TruthRow) -> Result<(), ulog::WriteError> {
+        let s = &row.truth.state;
+        let xi = paper_state(s);
+        let t = (row.t_s * 1e6).round().max(0.0) as u64;
+        self.w.data(self.ids[0], |e| {
+            e.u64(t)
+                .f64s(row.delta_f_n.as_slice())
+                .f64s(xi.xi1.as_slice())
+                .f64s(xi.xi2.as_slice())
+                .f32s(row.force_applied_n.as_slice())
+                .bool(row.armed)
+                .bool(row.truth.on_ground);
+        })?;
+        if self.rows % self.px4_every == 0 {
+            let q = s.attitude;
+            let (p, v) = (s.position_ned_m, s.velocity_ned_m_s);
+            self.w.data(self.ids[1], |e| {
+                e.u64(t).u64(t).f32s(&[q.w, q.i, q.j, q.k]);
+            })?;
+            self.w.data(self.ids[2], |e| {
+                e.u64(t)
+                    .u64(t)
+                    .bools(&[true; 4])
+                    .f32s(&[p.x, p.y, p.z, v.x, v.y, v.z, xi.xi1[2]]);
+            })?;
+        }
+        self.rows += 1;
+        if self.rows % self.flush_every == 0 {
+            self.w.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Hands every record to the file and flushes it.
+    pub fn flush(&mut self) -> Result<(), ulog::WriteError> {
+        self.w.flush()
+    }
+}

@@ -30,6 +30,7 @@
 use std::io::Write;
 
 mod read;
+pub mod schema;
 pub use read::{LoggedMessage, Parameter, ReadError, TopicData, ULog, read};
 
 /// The file magic: "ULog", then 0x01 0x12 0x35.
@@ -421,16 +422,15 @@ impl<W: Write> Writer<W> {
         self.key_value(b'I', &key, &value.to_le_bytes(), "info key")
     }
 
-    /// A parameter `float name` = `value`.
+    /// A parameter `float name` = `value`: its value at start among the definitions, a change
+    /// in flight once the data has begun (readers list those as changed parameters).
     pub fn param_f32(&mut self, name: &str, value: f32) -> Result<(), WriteError> {
-        self.definitions_open("parameter")?;
         let key = format!("float {name}");
         self.key_value(b'P', &key, &value.to_le_bytes(), "parameter name")
     }
 
-    /// A parameter `int32_t name` = `value`.
+    /// A parameter `int32_t name` = `value` (see [`Writer::param_f32`]).
     pub fn param_i32(&mut self, name: &str, value: i32) -> Result<(), WriteError> {
-        self.definitions_open("parameter")?;
         let key = format!("int32_t {name}");
         self.key_value(b'P', &key, &value.to_le_bytes(), "parameter name")
     }

@@ -135,7 +135,7 @@ fn misuse_is_refused_with_a_reason() {
     assert!(matches!(w.subscribe("nope", 0), Err(WriteError::Misuse(_))));
     let id = w.subscribe("point", 0).unwrap();
     // A definition after the first subscription would not be read by PX4 tools.
-    assert!(matches!(w.param_f32("K", 1.0), Err(WriteError::Misuse(_))));
+    assert!(matches!(w.info("late", "x"), Err(WriteError::Misuse(_))));
     // An encoder that writes too little: refused, and the record is padded to its size so the
     // file stays readable.
     let err = w.data(id, |e| {
@@ -151,4 +151,18 @@ fn misuse_is_refused_with_a_reason() {
     ));
     let log = read(&w.into_inner().unwrap()).unwrap();
     assert_eq!(log.topic("point").unwrap().rows.len(), 1);
+}
+
+#[test]
+fn every_ftquad_topic_is_a_valid_format_with_a_unique_name() {
+    let mut w = Writer::new(Vec::new(), 0).unwrap();
+    for f in ulog::schema::FLIGHT_TOPICS
+        .iter()
+        .chain(ulog::schema::TRUTH_TOPICS)
+    {
+        w.format(f).unwrap();
+    }
+    for f in ulog::schema::FLIGHT_TOPICS {
+        w.subscribe(f.name, 0).unwrap();
+    }
 }

@@ -1,0 +1,248 @@
+//! The topics ftquad logs, declared once: name, fields, types and units. The autopilot's
+//! `flight.ulg` and plant-sim's `truth.ulg` are written with these formats, `sil` reads its
+//! report back by these names, and `docs/logs.md` lists them.
+//!
+//! PX4 topics carry PX4's names and field names (the subset ftquad has values for; PX4's
+//! float fields are `float`, unused entries NaN as PX4 writes them). The `dobc_*` topics are
+//! ftquad's own, at the control rate and in `double`, so that `sil` rebuilds the report from
+//! them to the precision of the sim link (the same numbers the CSV logs carry).
+//!
+//! Every topic starts with `uint64_t timestamp` [µs]: the autopilot's clock (sim time in
+//! lockstep), or the plant's sim time in `truth.ulg`.
+
+use crate::{Field, Format, Type};
+
+const fn s(name: &'static str, ty: Type, unit: &'static str) -> Field {
+    Field::scalar(name, ty, unit)
+}
+const fn a(name: &'static str, ty: Type, len: usize, unit: &'static str) -> Field {
+    Field::array(name, ty, len, unit)
+}
+
+const TS: Field = s("timestamp", Type::U64, "us");
+const TS_SAMPLE: Field = s("timestamp_sample", Type::U64, "us");
+
+/// PX4 `vehicle_attitude`: body FRD → NED quaternion (w, x, y, z) of the state received.
+pub const VEHICLE_ATTITUDE: Format = Format {
+    name: "vehicle_attitude",
+    fields: &[TS, TS_SAMPLE, a("q", Type::F32, 4, "")],
+};
+
+/// PX4 `vehicle_local_position`: NED position and velocity of the state received.
+pub const VEHICLE_LOCAL_POSITION: Format = Format {
+    name: "vehicle_local_position",
+    fields: &[
+        TS,
+        TS_SAMPLE,
+        s("xy_valid", Type::Bool, ""),
+        s("z_valid", Type::Bool, ""),
+        s("v_xy_valid", Type::Bool, ""),
+        s("v_z_valid", Type::Bool, ""),
+        s("x", Type::F32, "m"),
+        s("y", Type::F32, "m"),
+        s("z", Type::F32, "m"),
+        s("vx", Type::F32, "m/s"),
+        s("vy", Type::F32, "m/s"),
+        s("vz", Type::F32, "m/s"),
+        s("heading", Type::F32, "rad"),
+    ],
+};
+
+/// PX4 `vehicle_attitude_setpoint`: the reference attitude (ZYX Euler → quaternion) and the
+/// collective thrust, normalised by 4 F_max, along body −z.
+pub const VEHICLE_ATTITUDE_SETPOINT: Format = Format {
+    name: "vehicle_attitude_setpoint",
+    fields: &[
+        TS,
+        s("roll_body", Type::F32, "rad"),
+        s("pitch_body", Type::F32, "rad"),
+        s("yaw_body", Type::F32, "rad"),
+        a("q_d", Type::F32, 4, ""),
+        a("thrust_body", Type::F32, 3, ""),
+    ],
+};
+
+/// PX4 `vehicle_local_position_setpoint`: the altitude reference (z = −h_ref, NED) and the
+/// yaw reference; x, y and their rates are not controlled (NaN, as PX4 writes them).
+pub const VEHICLE_LOCAL_POSITION_SETPOINT: Format = Format {
+    name: "vehicle_local_position_setpoint",
+    fields: &[
+        TS,
+        s("x", Type::F32, "m"),
+        s("y", Type::F32, "m"),
+        s("z", Type::F32, "m"),
+        s("vx", Type::F32, "m/s"),
+        s("vy", Type::F32, "m/s"),
+        s("vz", Type::F32, "m/s"),
+        a("acceleration", Type::F32, 3, "m/s^2"),
+        s("yaw", Type::F32, "rad"),
+        s("yawspeed", Type::F32, "rad/s"),
+    ],
+};
+
+/// PX4 `actuator_motors`: normalised motor commands in [0, 1], motors 1–4 (the rest NaN).
+pub const ACTUATOR_MOTORS: Format = Format {
+    name: "actuator_motors",
+    fields: &[
+        TS,
+        TS_SAMPLE,
+        s("reversible_flags", Type::U16, ""),
+        a("control", Type::F32, 12, ""),
+    ],
+};
+
+/// PX4 `vehicle_status` (subset): arming state (1 standby, 2 armed), PX4 navigation state
+/// (3 AUTO.MISSION, 1 ALTCTL, 14 OFFBOARD, 17 AUTO.TAKEOFF, 18 AUTO.LAND, 4 AUTO.LOITER),
+/// and ftquad's law selection (`dobc_en`).
+pub const VEHICLE_STATUS: Format = Format {
+    name: "vehicle_status",
+    fields: &[
+        TS,
+        s("arming_state", Type::U8, ""),
+        s("nav_state", Type::U8, ""),
+        s("px4_main_mode", Type::U8, ""),
+        s("px4_sub_mode", Type::U8, ""),
+        s("dobc_en", Type::Bool, ""),
+    ],
+};
+
+/// PX4 `sensor_combined`: the `HIL_SENSOR` gyro and accelerometer the plant sent (FRD).
+pub const SENSOR_COMBINED: Format = Format {
+    name: "sensor_combined",
+    fields: &[
+        TS,
+        a("gyro_rad", Type::F32, 3, "rad/s"),
+        s("gyro_integral_dt", Type::U32, "us"),
+        s("accelerometer_timestamp_relative", Type::I32, "us"),
+        a("accelerometer_m_s2", Type::F32, 3, "m/s^2"),
+        s("accelerometer_integral_dt", Type::U32, "us"),
+    ],
+};
+
+/// PX4 `failure_detector_status` (subset): `fail_motor` and the per-motor mask (bit i =
+/// motor i + 1) from ftquad's fault detector.
+pub const FAILURE_DETECTOR_STATUS: Format = Format {
+    name: "failure_detector_status",
+    fields: &[
+        TS,
+        s("fail_roll", Type::Bool, ""),
+        s("fail_pitch", Type::Bool, ""),
+        s("fail_alt", Type::Bool, ""),
+        s("fail_motor", Type::Bool, ""),
+        s("motor_failure_mask", Type::U16, ""),
+    ],
+};
+
+/// ftquad `dobc_state`: the state the controller used, in the paper's coordinates:
+/// ξ1 = (φ, θ, ψ [rad], h [m]), ξ2 = (φ̇, θ̇, ψ̇ [rad/s], ḣ [m/s]); `timestamp_sample` is the
+/// sim time of the state sample (equal to `timestamp` in lockstep).
+pub const DOBC_STATE: Format = Format {
+    name: "dobc_state",
+    fields: &[
+        TS,
+        TS_SAMPLE,
+        a("xi1", Type::F64, 4, "rad,rad,rad,m"),
+        a("xi2", Type::F64, 4, "rad/s,rad/s,rad/s,m/s"),
+    ],
+};
+
+/// ftquad `dobc_reference`: ξ1d and its first two derivatives.
+pub const DOBC_REFERENCE: Format = Format {
+    name: "dobc_reference",
+    fields: &[
+        TS,
+        a("xi1d", Type::F64, 4, "rad,rad,rad,m"),
+        a("xi1d_rate", Type::F64, 4, "rad/s,rad/s,rad/s,m/s"),
+        a("xi1d_acc", Type::F64, 4, "rad/s^2,rad/s^2,rad/s^2,m/s^2"),
+    ],
+};
+
+/// ftquad `dobc_observer`: the fault estimate ΔF̂ per motor, S1 = ξ1 − ξ1d, S2 (eq. 26), the
+/// saturation flag per motor, a refused input, and the fault detector's flag per motor.
+pub const DOBC_OBSERVER: Format = Format {
+    name: "dobc_observer",
+    fields: &[
+        TS,
+        a("df_hat", Type::F64, 4, "N"),
+        a("s1", Type::F64, 4, "rad,rad,rad,m"),
+        a("s2", Type::F64, 4, "rad/s,rad/s,rad/s,m/s"),
+        a("saturated", Type::Bool, 4, ""),
+        s("input_rejected", Type::Bool, ""),
+        a("fault_flagged", Type::Bool, 4, ""),
+    ],
+};
+
+/// ftquad `dobc_control`: the force per motor commanded (limited to [0, F_max]) and demanded
+/// by the law before limiting, and the normalised commands sent.
+pub const DOBC_CONTROL: Format = Format {
+    name: "dobc_control",
+    fields: &[
+        TS,
+        a("force", Type::F64, 4, "N"),
+        a("force_demand", Type::F64, 4, "N"),
+        a("control", Type::F32, 4, ""),
+        s("armed", Type::Bool, ""),
+    ],
+};
+
+/// ftquad `plant_truth` (plant-sim's `truth.ulg`): the true ΔF per motor for the command at
+/// t_k (applied − commanded), the true state in the paper's coordinates, the force applied.
+pub const PLANT_TRUTH: Format = Format {
+    name: "plant_truth",
+    fields: &[
+        TS,
+        a("df_true", Type::F64, 4, "N"),
+        a("xi1", Type::F64, 4, "rad,rad,rad,m"),
+        a("xi2", Type::F64, 4, "rad/s,rad/s,rad/s,m/s"),
+        a("force_applied", Type::F32, 4, "N"),
+        s("armed", Type::Bool, ""),
+        s("on_ground", Type::Bool, ""),
+    ],
+};
+
+/// PX4 `vehicle_local_position_groundtruth` (plant-sim's `truth.ulg`): true NED position and
+/// velocity, as PX4 SITL logs it.
+pub const VEHICLE_LOCAL_POSITION_GROUNDTRUTH: Format = Format {
+    name: "vehicle_local_position_groundtruth",
+    fields: VEHICLE_LOCAL_POSITION.fields,
+};
+
+/// PX4 `vehicle_attitude_groundtruth` (plant-sim's `truth.ulg`).
+pub const VEHICLE_ATTITUDE_GROUNDTRUTH: Format = Format {
+    name: "vehicle_attitude_groundtruth",
+    fields: VEHICLE_ATTITUDE.fields,
+};
+
+/// The topics of the autopilot's `flight.ulg`, in subscription order.
+pub const FLIGHT_TOPICS: &[Format] = &[
+    DOBC_STATE,
+    DOBC_REFERENCE,
+    DOBC_OBSERVER,
+    DOBC_CONTROL,
+    VEHICLE_ATTITUDE,
+    VEHICLE_LOCAL_POSITION,
+    VEHICLE_ATTITUDE_SETPOINT,
+    VEHICLE_LOCAL_POSITION_SETPOINT,
+    ACTUATOR_MOTORS,
+    SENSOR_COMBINED,
+    VEHICLE_STATUS,
+    FAILURE_DETECTOR_STATUS,
+];
+
+/// The topics of plant-sim's `truth.ulg`, in subscription order.
+pub const TRUTH_TOPICS: &[Format] = &[
+    PLANT_TRUTH,
+    VEHICLE_ATTITUDE_GROUNDTRUTH,
+    VEHICLE_LOCAL_POSITION_GROUNDTRUTH,
+];
+
+/// PX4's topics are logged at about this rate (PX4's default logger profile logs attitude,
+/// position and motors at 50–100 Hz); the `dobc_*` topics at every control step.
+pub const PX4_TOPIC_RATE_HZ: f64 = 100.0;
+/// `vehicle_status` and `failure_detector_status`: this often, and at every change.
+pub const STATUS_RATE_HZ: f64 = 10.0;
+
+/// Every `k`-th control step of a loop at `rate_hz` gives about `topic_rate_hz` (k ≥ 1).
+pub fn decimation(rate_hz: f64, topic_rate_hz: f64) -> u64 {
+    ((rate_hz / topic_rate_hz).round() as u64).max(1)
+}
