@@ -3,6 +3,7 @@
 //! side-by-side table, and exits 2 when the scenario's pass criteria fail.
 
 use crate::closed_loop::run_in_process;
+use crate::flight_logs::LogChoice;
 use crate::report::{self, Report};
 use anyhow::Context;
 use dobc::Law;
@@ -24,11 +25,20 @@ pub struct BatchArgs {
     /// Directory to write the report into (created if needed; files in it are overwritten).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Per-step logs to keep besides the metrics and figures: csv or all write each run's
+    /// steps.csv; ulog (default) and none write no per-step file (no autopilot process runs).
+    #[arg(long, value_enum, default_value_t = LogChoice::Ulog)]
+    pub logs: LogChoice,
 }
 
 /// Runs `scenario` with both controllers and writes the report into `out`. Logs progress;
 /// prints nothing (see [`print_outcome`]).
 pub fn run_batch(scenario: &Scenario, out: &Path) -> anyhow::Result<Report> {
+    run_batch_with(scenario, out, LogChoice::All)
+}
+
+/// [`run_batch`], keeping the per-step logs `logs` says.
+pub fn run_batch_with(scenario: &Scenario, out: &Path, logs: LogChoice) -> anyhow::Result<Report> {
     let runs: Vec<_> = LAWS
         .iter()
         .map(|&law| {
@@ -38,7 +48,7 @@ pub fn run_batch(scenario: &Scenario, out: &Path) -> anyhow::Result<Report> {
             record
         })
         .collect();
-    report::write_report(out, scenario, &runs)
+    report::write_report_with(out, scenario, &runs, logs.csv())
 }
 
 /// Prints the table, the report's location and every failed criterion; returns the exit code
@@ -63,6 +73,6 @@ pub fn print_outcome(report: &Report) -> ExitCode {
 /// Entry point of `sil batch`.
 pub fn main(args: &BatchArgs) -> anyhow::Result<ExitCode> {
     let scenario = Scenario::load(&args.scenario).context("refused scenario")?;
-    let report = run_batch(&scenario, &args.out)?;
+    let report = run_batch_with(&scenario, &args.out, args.logs)?;
     Ok(print_outcome(&report))
 }

@@ -6,6 +6,8 @@
 //! - [`metrics`]: the RUN object of `metrics.json` and the pass criteria.
 //! - [`steps_csv`]: per-step logs (write, read, column names shared with the autopilot's
 //!   flight log and the plant's truth log).
+//! - [`flight_logs`]: `--logs` (which per-step logs a run keeps) and the report's samples
+//!   read back from the processes' ULogs.
 //! - [`plots`]: Figs. 2–4 as PNG.
 //! - [`report`]: [`write_report`], [`print_table`].
 //! - [`batch`]: the `sil batch` subcommand.
@@ -14,6 +16,7 @@
 
 pub mod batch;
 pub mod closed_loop;
+pub mod flight_logs;
 pub mod metrics;
 pub mod plots;
 pub mod record;

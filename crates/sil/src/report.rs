@@ -113,6 +113,16 @@ pub fn compute_report(scenario: &Scenario, runs: &[RunRecord]) -> anyhow::Result
 /// Computes the report of `runs` on `scenario` and writes it into `out` (created if needed):
 /// `metrics.json`, `<law>/steps.csv` per run, and the PNG figures.
 pub fn write_report(out: &Path, scenario: &Scenario, runs: &[RunRecord]) -> anyhow::Result<Report> {
+    write_report_with(out, scenario, runs, true)
+}
+
+/// [`write_report`], with `<law>/steps.csv` only when `steps_csv`.
+pub fn write_report_with(
+    out: &Path,
+    scenario: &Scenario,
+    runs: &[RunRecord],
+    steps_csv: bool,
+) -> anyhow::Result<Report> {
     let mut report = compute_report(scenario, runs)?;
     std::fs::create_dir_all(out)
         .with_context(|| format!("creating report directory {}", out.display()))?;
@@ -121,7 +131,7 @@ pub fn write_report(out: &Path, scenario: &Scenario, runs: &[RunRecord]) -> anyh
     std::fs::write(&metrics_path, text + "\n")
         .with_context(|| format!("writing {}", metrics_path.display()))?;
     report.files.push(metrics_path);
-    for record in runs {
+    for record in runs.iter().filter(|_| steps_csv) {
         let dir = out.join(record.law.name());
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let path = dir.join(STEPS_FILE);

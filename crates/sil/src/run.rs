@@ -4,15 +4,18 @@
 //! (`metrics.json`, per-run `steps.csv`, figures, table) plus each process's own log:
 //!
 //! ```text
-//! DIR/<law>/flight.csv        the autopilot's per-step flight log
-//! DIR/<law>/truth.csv         plant-sim's per-step truth log
+//! DIR/<law>/flight.ulg        the autopilot's flight as a PX4 ULog (--logs ulog, all; default)
+//! DIR/<law>/truth.ulg         plant-sim's truth as a ULog (--logs ulog, all)
+//! DIR/<law>/flight.csv        the autopilot's per-step flight log (--logs csv, all)
+//! DIR/<law>/truth.csv         plant-sim's per-step truth log (--logs csv, all)
 //! DIR/<law>/plant-sim.json    plant-sim's run summary (speed, resends, drops, CPU)
 //! DIR/<law>/autopilot.json    the autopilot's run summary (duplicates, gaps, drops, CPU, jitter)
 //! DIR/<law>/plant-sim.log     their standard error
 //! DIR/<law>/autopilot.log
 //! ```
 //!
-//! The report's samples are the two logs joined on sim time (`t_s`; in `--realtime`, the
+//! The report's samples are the two ULogs (with `--logs csv`, the two CSV logs) joined on sim
+//! time (`t_s`; in `--realtime`, the
 //! flight row's `state_t_s`, the sample it used). Only the report sees both logs: the
 //! autopilot never reads the plant's faults.
 //!
@@ -23,6 +26,7 @@
 //! (the same cargo target directory).
 
 use crate::batch::{LAWS, print_outcome};
+use crate::flight_logs::{FLIGHT_ULOG_FILE, LogChoice, TRUTH_ULOG_FILE, join_ulogs};
 use crate::record::{RunRecord, Sample};
 use crate::report::{self, Report};
 use crate::steps_csv::{CsvTable, TIME_COLUMN, samples_from_table};
@@ -85,6 +89,10 @@ pub struct RunArgs {
     /// Do not pin the two processes to one CPU (the real-time default).
     #[arg(long)]
     pub no_pin: bool,
+    /// Per-step logs to keep besides the metrics and figures: ulog (default: flight.ulg and
+    /// truth.ulg per run), csv (flight.csv and truth.csv), all (both, and steps.csv), none.
+    #[arg(long, value_enum, default_value_t = LogChoice::Ulog)]
+    pub logs: LogChoice,
 }
 
 /// The CPU both lockstep processes share by default: chosen from this process's PID so that
@@ -125,6 +133,8 @@ pub struct FlightOptions {
     pub nice: Option<i8>,
     /// Pin both to this CPU (`taskset -c N`).
     pub cpu: Option<usize>,
+    /// Per-step logs kept in each run directory.
+    pub logs: LogChoice,
 }
 
 impl std::fmt::Debug for FlightOptions {
@@ -139,6 +149,7 @@ impl std::fmt::Debug for FlightOptions {
             .field("rt_priority", &self.rt_priority)
             .field("nice", &self.nice)
             .field("cpu", &self.cpu)
+            .field("logs", &self.logs)
             .finish()
     }
 }
@@ -156,6 +167,7 @@ impl FlightOptions {
             rt_priority: None,
             nice: None,
             cpu: default_lockstep_cpu(),
+            logs: LogChoice::default(),
         }
     }
 }
@@ -300,6 +312,19 @@ pub fn fly(
 ) -> anyhow::Result<Flight> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let (flight_path, truth_path) = (dir.join(FLIGHT_FILE), dir.join(TRUTH_FILE));
+    let (flight_ulog, truth_ulog) = (dir.join(FLIGHT_ULOG_FILE), dir.join(TRUTH_ULOG_FILE));
+    // The report reads the ULogs unless only CSV is asked for; `none` deletes them after.
+    let use_ulog = options.logs != LogChoice::Csv;
+    let mut plant_log_args: Vec<std::ffi::OsString> = Vec::new();
+    let mut autopilot_log_args: Vec<std::ffi::OsString> = Vec::new();
+    if options.logs.csv() {
+        plant_log_args.extend(["--truth-log".into(), truth_path.clone().into()]);
+        autopilot_log_args.extend(["--flight-log".into(), flight_path.clone().into()]);
+    }
+    if use_ulog {
+        plant_log_args.extend(["--truth-ulog".into(), truth_ulog.clone().into()]);
+        autopilot_log_args.extend(["--ulog".into(), flight_ulog.clone().into()]);
+    }
     let (plant_json, autopilot_json) = (dir.join("plant-sim.json"), dir.join("autopilot.json"));
     let (plant_log, autopilot_log) = (dir.join("plant-sim.log"), dir.join("autopilot.log"));
     for p in [&plant_json, &autopilot_json] {
@@ -347,8 +372,7 @@ pub fn fly(
         .args(["--sim", "udpin:127.0.0.1:0"])
         .args(&scenario_args)
         .args(&mode_args)
-        .arg("--truth-log")
-        .arg(&truth_path)
+        .args(&plant_log_args)
         .arg("--summary")
         .arg(&plant_json)
         .args(&options.plant_args)
@@ -372,8 +396,7 @@ pub fn fly(
         .args(&scenario_args)
         .args(&mode_args)
         .args(["--dobc-en", if law == Law::Dobc { "1" } else { "0" }])
-        .arg("--flight-log")
-        .arg(&flight_path)
+        .args(&autopilot_log_args)
         .arg("--summary")
         .arg(&autopilot_json)
         .args(&options.autopilot_args)
@@ -443,7 +466,16 @@ pub fn fly(
     }
     let plant_summary = read_json(&plant_json)?;
     let autopilot_summary = read_json(&autopilot_json)?;
-    let samples = join_logs(&flight_path, &truth_path, options.realtime)?;
+    let samples = if use_ulog {
+        join_ulogs(&flight_ulog, &truth_ulog, options.realtime)?
+    } else {
+        join_logs(&flight_path, &truth_path, options.realtime)?
+    };
+    if !options.logs.ulog() {
+        for p in [&flight_ulog, &truth_ulog] {
+            let _ = std::fs::remove_file(p);
+        }
+    }
     anyhow::ensure!(
         samples.len() as u64 == scenario.steps + 1 || options.realtime,
         "{} flight: {} joined samples, expected {} (t_k = k dt, k = 0 … {})",
@@ -557,7 +589,9 @@ pub fn run_two_process(
         flights.push(flight);
     }
     let records: Vec<RunRecord> = flights.iter().map(|f| f.record.clone()).collect();
-    let report = report::write_report(out, scenario, &records)?;
+    // steps.csv repeats flight.csv and truth.csv: only with --logs all.
+    let report =
+        report::write_report_with(out, scenario, &records, options.logs == LogChoice::All)?;
     Ok((report, flights))
 }
 
@@ -672,6 +706,7 @@ pub fn main(args: &RunArgs) -> anyhow::Result<ExitCode> {
             (None, true) => None,
             (None, false) => default_lockstep_cpu(),
         },
+        logs: args.logs,
     };
     run_and_report(
         &scenario,

@@ -130,8 +130,8 @@ fn sil_without_arguments_runs_the_paper_scenario_into_out_paper() {
     assert_eq!(m["scenario"], "paper");
     assert_eq!(m["origin"], scenario::EMBEDDED_PAPER_ORIGIN);
     for f in [
-        "dobc/steps.csv",
-        "backstepping/steps.csv",
+        "dobc/flight.ulg",
+        "backstepping/truth.ulg",
         "fig2_fault_estimates.png",
         "fig3_tracking.png",
         "fig4_forces.png",

@@ -25,10 +25,10 @@ fn sil_run_exits_2_and_names_the_failed_criterion_and_leaves_both_logs() {
         "{stdout}"
     );
     for law in ["dobc", "backstepping"] {
+        // The default logs: the two processes' ULogs, no CSV, no steps.csv.
         for f in [
-            "flight.csv",
-            "truth.csv",
-            "steps.csv",
+            "flight.ulg",
+            "truth.ulg",
             "plant-sim.json",
             "autopilot.json",
         ] {
@@ -37,12 +37,17 @@ fn sil_run_exits_2_and_names_the_failed_criterion_and_leaves_both_logs() {
                 "{law}/{f}"
             );
         }
-        // 3 s at 500 Hz: samples k = 0 … 1500, one header line.
-        let rows = std::fs::read_to_string(dir.path().join("r").join(law).join("flight.csv"))
-            .unwrap()
-            .lines()
-            .count();
-        assert_eq!(rows, 1502, "{law}/flight.csv");
+        for f in ["flight.csv", "truth.csv", "steps.csv"] {
+            assert!(
+                !dir.path().join("r").join(law).join(f).exists(),
+                "{law}/{f}"
+            );
+        }
+        // 3 s at 500 Hz: samples k = 0 … 1500, one row per control step.
+        let log = sil::flight_logs::read_ulog(&dir.path().join("r").join(law).join("flight.ulg"))
+            .unwrap();
+        let rows = log.topic("dobc_state").unwrap().rows.len();
+        assert_eq!(rows, 1501, "{law}/flight.ulg");
     }
     assert!(dir.path().join("r/metrics.json").is_file());
 }

@@ -6,6 +6,7 @@ mod run_support;
 use dobc::Law;
 use run_support::{LossyRelay, assert_times_are_k_dt, bins, paper_path, times};
 use scenario::Scenario;
+use sil::flight_logs::{FLIGHT_ULOG_FILE, LogChoice, TRUTH_ULOG_FILE};
 use sil::run::{FLIGHT_FILE, FlightOptions, TRUTH_FILE, fly};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -18,7 +19,10 @@ fn read(p: &std::path::Path) -> Vec<u8> {
 fn two_lockstep_runs_write_byte_identical_flight_and_truth_logs() {
     let scenario = Scenario::load(&paper_path()).unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let options = FlightOptions::lockstep(&scenario);
+    let options = FlightOptions {
+        logs: LogChoice::All,
+        ..FlightOptions::lockstep(&scenario)
+    };
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     fly(
         &bins(),
@@ -38,7 +42,7 @@ fn two_lockstep_runs_write_byte_identical_flight_and_truth_logs() {
         &options,
     )
     .unwrap();
-    for f in [FLIGHT_FILE, TRUTH_FILE] {
+    for f in [FLIGHT_FILE, TRUTH_FILE, FLIGHT_ULOG_FILE, TRUTH_ULOG_FILE] {
         let (x, y) = (read(&a.join(f)), read(&b.join(f)));
         assert!(x.len() > 1_000_000, "{f} is only {} bytes", x.len());
         assert!(x == y, "{f} differs between two lockstep runs");
@@ -64,7 +68,10 @@ fn lost_and_late_datagrams_neither_deadlock_nor_skew_the_sim_clock() {
         Some(&paper_path()),
         Law::Dobc,
         &clean,
-        &FlightOptions::lockstep(&scenario),
+        &FlightOptions {
+            logs: LogChoice::All,
+            ..FlightOptions::lockstep(&scenario)
+        },
     )
     .unwrap();
 
@@ -75,6 +82,7 @@ fn lost_and_late_datagrams_neither_deadlock_nor_skew_the_sim_clock() {
     let relay: Arc<Mutex<Option<LossyRelay>>> = Arc::new(Mutex::new(None));
     let slot = relay.clone();
     let mut options = FlightOptions::lockstep(&scenario);
+    options.logs = LogChoice::All;
     options.plant_args = vec!["--resend-timeout-ms".into(), "5".into()];
     options.relay = Some(Arc::new(move |plant| {
         let r = LossyRelay::start(plant, 211, 997, Duration::from_millis(30))?;
