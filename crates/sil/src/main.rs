@@ -35,7 +35,7 @@ enum Command {
     Batch(sil::batch::BatchArgs),
     /// Fly a scenario through the two processes, plant-sim and autopilot, over MAVLink in
     /// lockstep (or --realtime), once per controller, and write the same report as `batch`
-    /// plus each run's flight.csv and truth.csv into --out.
+    /// plus each flight's flight.ulg and truth.ulg (PX4 ULog; --logs) into --out.
     Run(sil::run::RunArgs),
     /// Start plant-sim and autopilot for ground stations: the vehicle disarmed on the ground,
     /// lockstep paced at real time (--speed X), GCS links to udp 14550 and 14540 (--gcs URL),
