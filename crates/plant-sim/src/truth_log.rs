@@ -11,45 +11,8 @@ use dobc::kinematics::paper_state;
 use plant::Truth;
 use std::io::{BufWriter, Write};
 
-/// Every column, in file order.
-pub const TRUTH_LOG_COLUMNS: &[&str] = &[
-    "t_s",
-    "df_true1_n",
-    "df_true2_n",
-    "df_true3_n",
-    "df_true4_n",
-    "true_phi_rad",
-    "true_theta_rad",
-    "true_psi_rad",
-    "true_h_m",
-    "true_phi_rate_rad_s",
-    "true_theta_rate_rad_s",
-    "true_psi_rate_rad_s",
-    "true_h_rate_m_s",
-    "north_m",
-    "east_m",
-    "down_m",
-    "v_north_m_s",
-    "v_east_m_s",
-    "v_down_m_s",
-    "q_w",
-    "q_x",
-    "q_y",
-    "q_z",
-    "p_rad_s",
-    "q_rad_s",
-    "r_rad_s",
-    "f_cmd1_n",
-    "f_cmd2_n",
-    "f_cmd3_n",
-    "f_cmd4_n",
-    "f_applied1_n",
-    "f_applied2_n",
-    "f_applied3_n",
-    "f_applied4_n",
-    "armed",
-    "on_ground",
-];
+/// Every column, in file order (declared in `ulog::schema::csv`).
+pub use ulog::schema::csv::TRUTH_LOG_COLUMNS;
 
 /// One row of the truth log.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -29,11 +29,10 @@ use crate::batch::{LAWS, print_outcome};
 use crate::flight_logs::{FLIGHT_ULOG_FILE, LogChoice, TRUTH_ULOG_FILE, join_ulogs};
 use crate::record::{RunRecord, Sample};
 use crate::report::{self, Report};
-use crate::steps_csv::{CsvTable, TIME_COLUMN, samples_from_table};
+use crate::steps_csv::{CsvTable, TIME_COLUMN, join_on, samples_from_table};
 use anyhow::{Context, bail};
 use dobc::Law;
 use scenario::Scenario;
-use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode, Stdio};
@@ -515,39 +514,10 @@ pub fn join_logs(
     } else {
         TIME_COLUMN
     };
-    let fk = flight
-        .column(key)
-        .with_context(|| format!("{}: no column `{key}`", flight_path.display()))?;
-    let tk = truth
-        .column(TIME_COLUMN)
-        .with_context(|| format!("{}: no column `{TIME_COLUMN}`", truth_path.display()))?;
-    let index: HashMap<u64, usize> = truth
-        .rows
-        .iter()
-        .enumerate()
-        .map(|(i, r)| (r[tk].to_bits(), i))
-        .collect();
-    let mut names = flight.names.clone();
-    let truth_cols: Vec<usize> = (0..truth.names.len())
-        .filter(|&c| c != tk && flight.column(&truth.names[c]).is_none())
-        .collect();
-    names.extend(truth_cols.iter().map(|&c| truth.names[c].clone()));
-    let mut rows = Vec::with_capacity(flight.rows.len());
-    for (line, row) in flight.rows.iter().enumerate() {
-        let t = row[fk];
-        let Some(&i) = index.get(&t.to_bits()) else {
-            bail!(
-                "{} line {}: no row at t_s = {t} in {}",
-                flight_path.display(),
-                line + 2,
-                truth_path.display()
-            );
-        };
-        let mut joined = row.clone();
-        joined.extend(truth_cols.iter().map(|&c| truth.rows[i][c]));
-        rows.push(joined);
-    }
-    samples_from_table(&CsvTable { names, rows }).with_context(|| {
+    // Both carry the wire time µs / 1e6: equal times are equal bits.
+    let joined = join_on(&flight, key, &truth, 0.0)
+        .with_context(|| format!("{} ⋈ {}", flight_path.display(), truth_path.display()))?;
+    samples_from_table(&joined).with_context(|| {
         format!(
             "joining {} and {}",
             flight_path.display(),

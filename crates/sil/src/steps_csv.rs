@@ -1,8 +1,9 @@
 //! Per-step logs as CSV: one header row, one row per sample, SI units in the column names
 //! (`docs/telemetry.md` § "Per-step logs" is the reference for the names).
 //!
-//! `steps.csv` has every column of [`STEPS_COLUMNS`]. The autopilot's flight log uses the
-//! names of [`FLIGHT_COLUMNS`] (what the controller saw and computed) and the plant's truth log
+//! The column names are declared once, in `ulog::schema::csv` (re-exported here), with the
+//! autopilot's and the plant's own columns. `steps.csv` has every column of [`STEPS_COLUMNS`].
+//! The autopilot's flight log uses the names of [`FLIGHT_COLUMNS`] (what the controller saw and computed) and the plant's truth log
 //! those of [`TRUTH_COLUMNS`] (what really happened), so that joining the two on `t_s` gives
 //! the columns of `steps.csv`, which [`samples_from_table`] reads. Columns are found by name, in
 //! any order; unknown columns are ignored. Numbers are written in Rust's shortest round-trip
@@ -14,120 +15,11 @@ use dobc::{Reference, State, Vec4};
 use std::io::Write;
 use std::path::Path;
 
-/// Sample time.
-pub const TIME_COLUMN: &str = "t_s";
-
-/// State the controller saw, ξ1 then ξ2.
-pub const STATE_COLUMNS: [&str; 8] = [
-    "phi_rad",
-    "theta_rad",
-    "psi_rad",
-    "h_m",
-    "phi_rate_rad_s",
-    "theta_rate_rad_s",
-    "psi_rate_rad_s",
-    "h_rate_m_s",
-];
-/// Reference ξ1d.
-pub const REF_POS_COLUMNS: [&str; 4] = ["phi_ref_rad", "theta_ref_rad", "psi_ref_rad", "h_ref_m"];
-/// dξ1d/dt.
-pub const REF_VEL_COLUMNS: [&str; 4] = [
-    "phi_ref_rate_rad_s",
-    "theta_ref_rate_rad_s",
-    "psi_ref_rate_rad_s",
-    "h_ref_rate_m_s",
-];
-/// d²ξ1d/dt².
-pub const REF_ACC_COLUMNS: [&str; 4] = [
-    "phi_ref_acc_rad_s2",
-    "theta_ref_acc_rad_s2",
-    "psi_ref_acc_rad_s2",
-    "h_ref_acc_m_s2",
-];
-/// Observer estimate ΔF̂ per motor.
-pub const DF_HAT_COLUMNS: [&str; 4] = ["df_hat1_n", "df_hat2_n", "df_hat3_n", "df_hat4_n"];
-/// Commanded (limited) force per motor.
-pub const FORCE_COLUMNS: [&str; 4] = ["f1_n", "f2_n", "f3_n", "f4_n"];
-/// Demanded (unlimited) force per motor.
-pub const FORCE_DEMAND_COLUMNS: [&str; 4] =
-    ["f_demand1_n", "f_demand2_n", "f_demand3_n", "f_demand4_n"];
-/// Saturation flag per motor (0/1).
-pub const SAT_COLUMNS: [&str; 4] = ["sat1", "sat2", "sat3", "sat4"];
-/// S1 = ξ1 − ξ1d.
-pub const S1_COLUMNS: [&str; 4] = ["s1_phi_rad", "s1_theta_rad", "s1_psi_rad", "s1_h_m"];
-/// S2, eq. (26).
-pub const S2_COLUMNS: [&str; 4] = ["s2_phi_rad_s", "s2_theta_rad_s", "s2_psi_rad_s", "s2_h_m_s"];
-/// True ΔF per motor for the command at t_k.
-pub const DF_TRUE_COLUMNS: [&str; 4] = ["df_true1_n", "df_true2_n", "df_true3_n", "df_true4_n"];
-/// True state, ξ1 then ξ2.
-pub const TRUE_STATE_COLUMNS: [&str; 8] = [
-    "true_phi_rad",
-    "true_theta_rad",
-    "true_psi_rad",
-    "true_h_m",
-    "true_phi_rate_rad_s",
-    "true_theta_rate_rad_s",
-    "true_psi_rate_rad_s",
-    "true_h_rate_m_s",
-];
-
-macro_rules! concat_columns {
-    ($($group:expr),+ $(,)?) => {{
-        const N: usize = 0 $(+ $group.len())+;
-        const fn build() -> [&'static str; N] {
-            let mut out = [""; N];
-            let mut n = 0;
-            $(
-                let g = $group;
-                let mut i = 0;
-                while i < g.len() {
-                    out[n] = g[i];
-                    n += 1;
-                    i += 1;
-                }
-            )+
-            out
-        }
-        build()
-    }};
-}
-
-/// The autopilot's side of a step: `t_s`, then what the controller saw and computed.
-pub const FLIGHT_COLUMNS: &[&str] = &concat_columns!(
-    [TIME_COLUMN],
-    STATE_COLUMNS,
-    REF_POS_COLUMNS,
-    REF_VEL_COLUMNS,
-    REF_ACC_COLUMNS,
-    DF_HAT_COLUMNS,
-    FORCE_COLUMNS,
-    FORCE_DEMAND_COLUMNS,
-    SAT_COLUMNS,
-    S1_COLUMNS,
-    S2_COLUMNS,
-);
-
-/// The plant's side of a step: `t_s`, the true ΔF and the true state.
-pub const TRUTH_COLUMNS: &[&str] =
-    &concat_columns!([TIME_COLUMN], DF_TRUE_COLUMNS, TRUE_STATE_COLUMNS);
-
-/// Every column of `steps.csv`, in the order written: [`FLIGHT_COLUMNS`] then
-/// [`TRUTH_COLUMNS`] without its `t_s`.
-pub const STEPS_COLUMNS: &[&str] = &concat_columns!(
-    [TIME_COLUMN],
-    STATE_COLUMNS,
-    REF_POS_COLUMNS,
-    REF_VEL_COLUMNS,
-    REF_ACC_COLUMNS,
-    DF_HAT_COLUMNS,
-    FORCE_COLUMNS,
-    FORCE_DEMAND_COLUMNS,
-    SAT_COLUMNS,
-    S1_COLUMNS,
-    S2_COLUMNS,
-    DF_TRUE_COLUMNS,
-    TRUE_STATE_COLUMNS,
-);
+pub use ulog::schema::csv::{
+    DF_HAT_COLUMNS, DF_TRUE_COLUMNS, FLIGHT_COLUMNS, FORCE_COLUMNS, FORCE_DEMAND_COLUMNS,
+    REF_ACC_COLUMNS, REF_POS_COLUMNS, REF_VEL_COLUMNS, S1_COLUMNS, S2_COLUMNS, SAT_COLUMNS,
+    STATE_COLUMNS, STEPS_COLUMNS, TIME_COLUMN, TRUE_STATE_COLUMNS, TRUTH_COLUMNS,
+};
 
 fn push_values(row: &mut Vec<f64>, s: &Sample) {
     row.clear();
@@ -269,7 +161,21 @@ pub fn join_on_time(
     truth: &CsvTable,
     tolerance_s: f64,
 ) -> anyhow::Result<CsvTable> {
-    let [tf] = flight.columns([TIME_COLUMN]).context("flight log")?;
+    join_on(flight, TIME_COLUMN, truth, tolerance_s)
+}
+
+/// [`join_on_time`] with the flight log's time taken from column `flight_key` (e.g.
+/// `state_t_s`, the sim time of the state a real-time step used; several flight rows may then
+/// match the same truth row).
+pub fn join_on(
+    flight: &CsvTable,
+    flight_key: &str,
+    truth: &CsvTable,
+    tolerance_s: f64,
+) -> anyhow::Result<CsvTable> {
+    let tf = flight
+        .column(flight_key)
+        .with_context(|| format!("flight log: missing column `{flight_key}`"))?;
     let [tt] = truth.columns([TIME_COLUMN]).context("truth log")?;
     let extra: Vec<usize> = (0..truth.names.len())
         .filter(|&c| flight.column(&truth.names[c]).is_none())
@@ -278,7 +184,7 @@ pub fn join_on_time(
     names.extend(extra.iter().map(|&c| truth.names[c].clone()));
     let mut rows = Vec::with_capacity(flight.rows.len());
     let mut j = 0;
-    for row in &flight.rows {
+    for (line, row) in flight.rows.iter().enumerate() {
         let t = row[tf];
         while j < truth.rows.len() && truth.rows[j][tt] < t - tolerance_s {
             j += 1;
@@ -288,7 +194,10 @@ pub fn join_on_time(
             .get(j)
             .filter(|r| (r[tt] - t).abs() <= tolerance_s)
         else {
-            bail!("no truth row within {tolerance_s} s of the flight row at t_s = {t}");
+            bail!(
+                "flight row {} ({flight_key} = {t}): no truth row within {tolerance_s} s",
+                line + 1
+            );
         };
         let mut joined = row.clone();
         joined.extend(extra.iter().map(|&c| other[c]));

@@ -1,4 +1,5 @@
-//! The topics ftquad logs, declared once: name, fields, types and units. The autopilot's
+//! What ftquad logs, declared once: the ULog topics (name, fields, types and units) and, in
+//! [`csv`], the CSV logs' columns. The autopilot's
 //! `flight.ulg` and plant-sim's `truth.ulg` are written with these formats, `sil` reads its
 //! report back by these names, and `docs/logs.md` lists them.
 //!
@@ -245,4 +246,195 @@ pub const STATUS_RATE_HZ: f64 = 10.0;
 /// Every `k`-th control step of a loop at `rate_hz` gives about `topic_rate_hz` (k ≥ 1).
 pub fn decimation(rate_hz: f64, topic_rate_hz: f64) -> u64 {
     ((rate_hz / topic_rate_hz).round() as u64).max(1)
+}
+
+/// The CSV logs' column names (`docs/telemetry.md` § "Per-step logs"), SI units in every
+/// name: `flight.csv` ([`FLIGHT_LOG_COLUMNS`], the autopilot), `truth.csv`
+/// ([`TRUTH_LOG_COLUMNS`], plant-sim) and `steps.csv` ([`STEPS_COLUMNS`], `sil`: the flight
+/// columns then the truth columns, what the report reads).
+pub mod csv {
+    /// Sample time.
+    pub const TIME_COLUMN: &str = "t_s";
+
+    /// State the controller saw, ξ1 then ξ2.
+    pub const STATE_COLUMNS: [&str; 8] = [
+        "phi_rad",
+        "theta_rad",
+        "psi_rad",
+        "h_m",
+        "phi_rate_rad_s",
+        "theta_rate_rad_s",
+        "psi_rate_rad_s",
+        "h_rate_m_s",
+    ];
+    /// Reference ξ1d.
+    pub const REF_POS_COLUMNS: [&str; 4] =
+        ["phi_ref_rad", "theta_ref_rad", "psi_ref_rad", "h_ref_m"];
+    /// dξ1d/dt.
+    pub const REF_VEL_COLUMNS: [&str; 4] = [
+        "phi_ref_rate_rad_s",
+        "theta_ref_rate_rad_s",
+        "psi_ref_rate_rad_s",
+        "h_ref_rate_m_s",
+    ];
+    /// d²ξ1d/dt².
+    pub const REF_ACC_COLUMNS: [&str; 4] = [
+        "phi_ref_acc_rad_s2",
+        "theta_ref_acc_rad_s2",
+        "psi_ref_acc_rad_s2",
+        "h_ref_acc_m_s2",
+    ];
+    /// Observer estimate ΔF̂ per motor.
+    pub const DF_HAT_COLUMNS: [&str; 4] = ["df_hat1_n", "df_hat2_n", "df_hat3_n", "df_hat4_n"];
+    /// Commanded (limited) force per motor.
+    pub const FORCE_COLUMNS: [&str; 4] = ["f1_n", "f2_n", "f3_n", "f4_n"];
+    /// Demanded (unlimited) force per motor.
+    pub const FORCE_DEMAND_COLUMNS: [&str; 4] =
+        ["f_demand1_n", "f_demand2_n", "f_demand3_n", "f_demand4_n"];
+    /// Saturation flag per motor (0/1).
+    pub const SAT_COLUMNS: [&str; 4] = ["sat1", "sat2", "sat3", "sat4"];
+    /// S1 = ξ1 − ξ1d.
+    pub const S1_COLUMNS: [&str; 4] = ["s1_phi_rad", "s1_theta_rad", "s1_psi_rad", "s1_h_m"];
+    /// S2, eq. (26).
+    pub const S2_COLUMNS: [&str; 4] =
+        ["s2_phi_rad_s", "s2_theta_rad_s", "s2_psi_rad_s", "s2_h_m_s"];
+    /// True ΔF per motor for the command at t_k.
+    pub const DF_TRUE_COLUMNS: [&str; 4] = ["df_true1_n", "df_true2_n", "df_true3_n", "df_true4_n"];
+    /// True state, ξ1 then ξ2.
+    pub const TRUE_STATE_COLUMNS: [&str; 8] = [
+        "true_phi_rad",
+        "true_theta_rad",
+        "true_psi_rad",
+        "true_h_m",
+        "true_phi_rate_rad_s",
+        "true_theta_rate_rad_s",
+        "true_psi_rate_rad_s",
+        "true_h_rate_m_s",
+    ];
+
+    macro_rules! concat_columns {
+        ($($group:expr),+ $(,)?) => {{
+            const N: usize = 0 $(+ $group.len())+;
+            const fn build() -> [&'static str; N] {
+                let mut out = [""; N];
+                let mut n = 0;
+                $(
+                    let g = $group;
+                    let mut i = 0;
+                    while i < g.len() {
+                        out[n] = g[i];
+                        n += 1;
+                        i += 1;
+                    }
+                )+
+                out
+            }
+            build()
+        }};
+    }
+
+    /// The autopilot's side of a step: `t_s`, then what the controller saw and computed.
+    pub const FLIGHT_COLUMNS: &[&str] = &concat_columns!(
+        [TIME_COLUMN],
+        STATE_COLUMNS,
+        REF_POS_COLUMNS,
+        REF_VEL_COLUMNS,
+        REF_ACC_COLUMNS,
+        DF_HAT_COLUMNS,
+        FORCE_COLUMNS,
+        FORCE_DEMAND_COLUMNS,
+        SAT_COLUMNS,
+        S1_COLUMNS,
+        S2_COLUMNS,
+    );
+
+    /// The plant's side of a step: `t_s`, the true ΔF and the true state.
+    pub const TRUTH_COLUMNS: &[&str] =
+        &concat_columns!([TIME_COLUMN], DF_TRUE_COLUMNS, TRUE_STATE_COLUMNS);
+
+    /// Every column of `steps.csv`, in the order written: [`FLIGHT_COLUMNS`] then
+    /// [`TRUTH_COLUMNS`] without its `t_s`.
+    pub const STEPS_COLUMNS: &[&str] = &concat_columns!(
+        [TIME_COLUMN],
+        STATE_COLUMNS,
+        REF_POS_COLUMNS,
+        REF_VEL_COLUMNS,
+        REF_ACC_COLUMNS,
+        DF_HAT_COLUMNS,
+        FORCE_COLUMNS,
+        FORCE_DEMAND_COLUMNS,
+        SAT_COLUMNS,
+        S1_COLUMNS,
+        S2_COLUMNS,
+        DF_TRUE_COLUMNS,
+        TRUE_STATE_COLUMNS,
+    );
+
+    /// The autopilot's own columns after [`FLIGHT_COLUMNS`] in `flight.csv`: the sim time of the
+    /// state sample used (equal to `t_s` in lockstep), the normalised controls sent, the mode.
+    pub const FLIGHT_EXTRA_COLUMNS: [&str; 10] = [
+        "state_t_s",
+        "control1",
+        "control2",
+        "control3",
+        "control4",
+        "armed",
+        "dobc_en",
+        "px4_main_mode",
+        "px4_sub_mode",
+        "input_rejected",
+    ];
+
+    /// Every column of the autopilot's `flight.csv`, in file order.
+    pub const FLIGHT_LOG_COLUMNS: &[&str] = &concat_columns!(
+        [TIME_COLUMN],
+        STATE_COLUMNS,
+        REF_POS_COLUMNS,
+        REF_VEL_COLUMNS,
+        REF_ACC_COLUMNS,
+        DF_HAT_COLUMNS,
+        FORCE_COLUMNS,
+        FORCE_DEMAND_COLUMNS,
+        SAT_COLUMNS,
+        S1_COLUMNS,
+        S2_COLUMNS,
+        FLIGHT_EXTRA_COLUMNS,
+    );
+
+    /// plant-sim's own columns after [`TRUTH_COLUMNS`] in `truth.csv`: the rest of the rigid-body
+    /// truth (NED position and velocity, attitude quaternion, body rates), the commanded and
+    /// applied forces, the armed and on-ground flags.
+    pub const TRUTH_EXTRA_COLUMNS: [&str; 23] = [
+        "north_m",
+        "east_m",
+        "down_m",
+        "v_north_m_s",
+        "v_east_m_s",
+        "v_down_m_s",
+        "q_w",
+        "q_x",
+        "q_y",
+        "q_z",
+        "p_rad_s",
+        "q_rad_s",
+        "r_rad_s",
+        "f_cmd1_n",
+        "f_cmd2_n",
+        "f_cmd3_n",
+        "f_cmd4_n",
+        "f_applied1_n",
+        "f_applied2_n",
+        "f_applied3_n",
+        "f_applied4_n",
+        "armed",
+        "on_ground",
+    ];
+
+    /// Every column of plant-sim's `truth.csv`, in file order.
+    pub const TRUTH_LOG_COLUMNS: &[&str] = &concat_columns!(
+        [TIME_COLUMN],
+        DF_TRUE_COLUMNS,
+        TRUE_STATE_COLUMNS,
+        TRUTH_EXTRA_COLUMNS,
+    );
 }
