@@ -5,7 +5,8 @@
 //! `schema::PX4_TOPIC_RATE_HZ`; `vehicle_status` and `failure_detector_status` at about
 //! `schema::STATUS_RATE_HZ` and at every change. Records are handed to the file every 0.1 s of
 //! autopilot time (and a sync record written every second), whole: a log cut by SIGKILL reads
-//! up to the last hand-over. Nothing allocates per step.
+//! up to the last hand-over. Nothing allocates per step. The autopilot writes through
+//! [`BackgroundFile`], so the file system is off the control path.
 
 use crate::flight_log::ModeColumns;
 use crate::pilot::PilotStep;
@@ -331,5 +332,98 @@ impl<W: Write> FlightUlog<W> {
     /// Hands every record to the file and flushes it.
     pub fn flush(&mut self) -> Result<(), WriteError> {
         self.w.flush()
+    }
+
+    /// Flushes and returns the output.
+    pub fn into_inner(self) -> Result<W, WriteError> {
+        self.w.into_inner()
+    }
+}
+
+/// A file written by a thread of its own: [`Write::write`] copies the bytes into a recycled
+/// buffer and hands it over, so the control loop never waits on the file system. The ULog
+/// writer hands over whole records only, and the thread writes each buffer with one
+/// `write_all`, in order, so the file still ends on a record boundary if the process dies.
+#[derive(Debug)]
+pub struct BackgroundFile {
+    tx: Option<std::sync::mpsc::SyncSender<Vec<u8>>>,
+    free: std::sync::mpsc::Receiver<Vec<u8>>,
+    thread: Option<std::thread::JoinHandle<std::io::Result<()>>>,
+}
+
+/// Buffers in flight between the loop and the writer thread (each the size of one hand-over,
+/// 64 KiB): with four, the loop waits only if the disk is 0.4 s of flight behind.
+const BACKGROUND_BUFFERS: usize = 4;
+
+impl BackgroundFile {
+    /// Starts the writer thread on `file`.
+    pub fn new(mut file: std::fs::File) -> std::io::Result<Self> {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<u8>>(BACKGROUND_BUFFERS);
+        let (free_tx, free) = std::sync::mpsc::sync_channel::<Vec<u8>>(BACKGROUND_BUFFERS);
+        for _ in 0..BACKGROUND_BUFFERS {
+            let _ = free_tx.try_send(Vec::with_capacity(ulog::DEFAULT_BUFFER));
+        }
+        let thread = std::thread::Builder::new()
+            .name("flight-ulog".into())
+            .spawn(move || {
+                for buf in rx {
+                    file.write_all(&buf)?;
+                    let _ = free_tx.try_send(buf);
+                }
+                file.flush()
+            })?;
+        Ok(Self {
+            tx: Some(tx),
+            free,
+            thread: Some(thread),
+        })
+    }
+
+    /// Waits until everything handed over is written; the first write error, if any.
+    pub fn finish(mut self) -> std::io::Result<()> {
+        self.stop()
+    }
+
+    fn stop(&mut self) -> std::io::Result<()> {
+        self.tx.take();
+        match self.thread.take().map(std::thread::JoinHandle::join) {
+            Some(Ok(result)) => result,
+            Some(Err(_)) => Err(std::io::Error::other("the flight ULog thread panicked")),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Write for BackgroundFile {
+    fn write(&mut self, data: &[u8]) -> std::io::Result<usize> {
+        let tx = self
+            .tx
+            .as_ref()
+            .ok_or_else(|| std::io::Error::other("flight ULog already finished"))?;
+        // A recycled buffer when the thread has returned one (always, unless the disk lags).
+        let mut buf = self
+            .free
+            .try_recv()
+            .unwrap_or_else(|_| Vec::with_capacity(data.len()));
+        buf.clear();
+        buf.extend_from_slice(data);
+        if tx.send(buf).is_err() {
+            // The thread stopped on a write error: report it.
+            return Err(self
+                .stop()
+                .err()
+                .unwrap_or_else(|| std::io::Error::other("the flight ULog thread stopped")));
+        }
+        Ok(data.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(()) // handed over; the thread writes it next
+    }
+}
+
+impl Drop for BackgroundFile {
+    fn drop(&mut self) {
+        let _ = self.stop();
     }
 }

@@ -20,7 +20,7 @@
 //! every case.
 
 use crate::flight_log::FlightLog;
-use crate::flight_ulog::FlightUlog;
+use crate::flight_ulog::{BackgroundFile, FlightUlog};
 use crate::gcs_bridge::{FlightComputer, Start};
 use crate::pilot::PilotStep;
 use anyhow::Context;
@@ -148,7 +148,7 @@ struct Flight<'a> {
     pilot: FlightComputer,
     link: AutopilotLink,
     log: Option<FlightLog<File>>,
-    ulog: Option<FlightUlog<File>>,
+    ulog: Option<FlightUlog<BackgroundFile>>,
     gcs: Option<Gcs>,
     plant_stopping: bool,
     refusals_logged: u32,
@@ -457,6 +457,8 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         Some(path) => {
             let file =
                 File::create(path).with_context(|| format!("creating {}", path.display()))?;
+            let file = BackgroundFile::new(file)
+                .with_context(|| format!("starting the writer of {}", path.display()))?;
             Some(
                 FlightUlog::new(
                     file,
@@ -513,8 +515,11 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
     if let Some(log) = &mut flight.log {
         log.flush().context("flushing the flight log")?;
     }
-    if let Some(u) = &mut flight.ulog {
-        u.flush().context("flushing the flight ULog")?;
+    if let Some(u) = flight.ulog.take() {
+        u.into_inner()
+            .map_err(anyhow::Error::from)
+            .and_then(|f| Ok(f.finish()?))
+            .context("flushing the flight ULog")?;
     }
     let s = &mut flight.summary;
     s.ending = ending;
