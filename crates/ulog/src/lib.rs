@@ -250,51 +250,74 @@ impl MsgId {
     }
 }
 
-/// Encodes one data payload into the writer's buffer (little endian, in format order).
+/// Encodes one data payload into the writer's buffer (little endian, in format order). The
+/// payload's bytes are reserved before encoding; writing past them is counted, not done.
 #[derive(Debug)]
 pub struct Encoder<'a> {
-    buf: &'a mut Vec<u8>,
+    buf: &'a mut [u8],
+    at: usize,
 }
 
 impl Encoder<'_> {
+    #[inline]
+    fn put<const N: usize>(&mut self, b: [u8; N]) -> &mut Self {
+        if let Some(d) = self.buf.get_mut(self.at..self.at + N) {
+            d.copy_from_slice(&b);
+        }
+        self.at += N;
+        self
+    }
     /// Appends raw bytes.
+    #[inline]
     pub fn bytes(&mut self, b: &[u8]) -> &mut Self {
-        self.buf.extend_from_slice(b);
+        if let Some(d) = self.buf.get_mut(self.at..self.at + b.len()) {
+            d.copy_from_slice(b);
+        }
+        self.at += b.len();
         self
     }
     /// `uint64_t`.
+    #[inline]
     pub fn u64(&mut self, v: u64) -> &mut Self {
-        self.bytes(&v.to_le_bytes())
+        self.put(v.to_le_bytes())
     }
     /// `int32_t`.
+    #[inline]
     pub fn i32(&mut self, v: i32) -> &mut Self {
-        self.bytes(&v.to_le_bytes())
+        self.put(v.to_le_bytes())
     }
     /// `uint32_t`.
+    #[inline]
     pub fn u32(&mut self, v: u32) -> &mut Self {
-        self.bytes(&v.to_le_bytes())
+        self.put(v.to_le_bytes())
     }
     /// `uint16_t`.
+    #[inline]
     pub fn u16(&mut self, v: u16) -> &mut Self {
-        self.bytes(&v.to_le_bytes())
+        self.put(v.to_le_bytes())
     }
     /// `uint8_t`.
+    #[inline]
     pub fn u8(&mut self, v: u8) -> &mut Self {
-        self.bytes(&[v])
+        self.put([v])
     }
     /// `bool`.
+    #[inline]
     pub fn bool(&mut self, v: bool) -> &mut Self {
         self.u8(u8::from(v))
     }
     /// `float`.
+    #[inline]
     pub fn f32(&mut self, v: f32) -> &mut Self {
-        self.bytes(&v.to_le_bytes())
+        self.put(v.to_le_bytes())
     }
     /// `double`.
+    #[inline]
     pub fn f64(&mut self, v: f64) -> &mut Self {
-        self.bytes(&v.to_le_bytes())
+        self.put(v.to_le_bytes())
     }
     /// `float[N]` from f64 values (rounded to nearest f32).
+    #[inline]
     pub fn f32s(&mut self, v: &[f64]) -> &mut Self {
         for x in v {
             self.f32(*x as f32);
@@ -302,6 +325,7 @@ impl Encoder<'_> {
         self
     }
     /// `double[N]`.
+    #[inline]
     pub fn f64s(&mut self, v: &[f64]) -> &mut Self {
         for x in v {
             self.f64(*x);
@@ -309,6 +333,7 @@ impl Encoder<'_> {
         self
     }
     /// `bool[N]`.
+    #[inline]
     pub fn bools(&mut self, v: &[bool]) -> &mut Self {
         for x in v {
             self.bool(*x);
@@ -363,6 +388,7 @@ impl<W: Write> Writer<W> {
     }
 
     /// Appends one record of type `kind` with a `len`-byte payload written by `fill`.
+    #[inline]
     fn record(
         &mut self,
         kind: u8,
@@ -484,6 +510,7 @@ impl<W: Write> Writer<W> {
 
     /// One data record of subscription `id`: `encode` writes the payload (every field, in
     /// format order, `timestamp` first). No allocation once the buffer has its capacity.
+    #[inline]
     pub fn data(
         &mut self,
         id: MsgId,
@@ -497,10 +524,15 @@ impl<W: Write> Writer<W> {
         self.record(b'D', 2 + size, |b| {
             b.extend_from_slice(&id.0.to_le_bytes());
             let start = b.len();
-            encode(&mut Encoder { buf: b });
-            written = b.len() - start;
-            // Keep the file well formed whatever the encoder did; the error follows.
+            // Reserve the payload (zeros), then encode into it: a file stays well formed
+            // whatever the encoder does; a wrong size is reported below.
             b.resize(start + size, 0);
+            let mut e = Encoder {
+                buf: &mut b[start..],
+                at: 0,
+            };
+            encode(&mut e);
+            written = e.at;
         })?;
         if written == size {
             Ok(())
