@@ -52,6 +52,8 @@ struct Panel {
     title: String,
     y_label: String,
     curves: Vec<Curve>,
+    /// The y axis spans at least this much (a flat curve is not blown up to rounding noise).
+    min_span: f64,
 }
 
 const TRUE_COLOR: RGBColor = RGBColor(0, 0, 0);
@@ -179,6 +181,13 @@ fn draw_figure(
     let t_max = if t_max > t_min { t_max } else { t_min + 1.0 };
 
     for (area, panel) in body.split_evenly((2, 2)).iter().zip(panels) {
+        // Each panel's own time range (a zoom panel's is short).
+        let (t_min, t_max) = panel
+            .curves
+            .iter()
+            .flat_map(|c| c.points.first().into_iter().chain(c.points.last()))
+            .fold((t_max, t_min), |(a, b), p| (a.min(p.0), b.max(p.0)));
+        let t_max = if t_max > t_min { t_max } else { t_min + 1.0 };
         let (mut lo, mut hi) = panel
             .curves
             .iter()
@@ -190,7 +199,16 @@ fn draw_figure(
         if !(lo.is_finite() && hi.is_finite()) {
             (lo, hi) = (-1.0, 1.0);
         }
-        let span = (hi - lo).max(1e-3 * hi.abs().max(lo.abs())).max(1e-9);
+        let span = (hi - lo)
+            .max(1e-3 * hi.abs().max(lo.abs()))
+            .max(panel.min_span)
+            .max(1e-9);
+        let (lo, hi) = if hi - lo < span {
+            let mid = 0.5 * (hi + lo);
+            (mid - 0.5 * span, mid + 0.5 * span)
+        } else {
+            (lo, hi)
+        };
         let (lo, hi) = (lo - 0.08 * span, hi + 0.08 * span);
 
         let mut chart = ChartBuilder::on(area)
@@ -255,12 +273,17 @@ fn draw_figure(
     Ok(())
 }
 
-/// The three figures written by [`write_figures`], in order.
-pub const FIGURE_FILES: [&str; 3] = [
+/// The figures written by [`write_figures`], in order.
+pub const FIGURE_FILES: [&str; 5] = [
     "fig2_fault_estimates.png",
     "fig3_tracking.png",
     "fig4_forces.png",
+    "fig5_tracking_errors.png",
+    "fig6_fault_onsets.png",
 ];
+
+/// The zoom of Fig. 6 around each fault onset [s]: from 0.2 s before to 1 s after.
+const ONSET_ZOOM_S: (f64, f64) = (0.2, 1.0);
 
 /// Draws Figs. 2–4 for `runs` into `dir` and returns their paths. `scenario_name` goes into
 /// the titles; `onsets_s` (fault onset times) are drawn as grey vertical lines.
@@ -306,10 +329,17 @@ pub fn write_figures(
                 },
                 points: curve_of(&r.samples, |s| s.df_hat_n[i]),
             }));
+            let faulted = first.samples.iter().any(|s| s.df_true_n[i] != 0.0);
             Panel {
-                title: format!("Motor {}", i + 1),
+                title: if faulted {
+                    format!("Motor {}", i + 1)
+                } else {
+                    format!("Motor {} (no fault: ΔF = 0 throughout)", i + 1)
+                },
                 y_label: format!("ΔF{} [N]", i + 1),
                 curves,
+                // An unfaulted motor's estimate stays within ~1e-5 N: show it on a 0.2 N axis.
+                min_span: if faulted { 0.0 } else { 0.2 },
             }
         })
         .collect();
@@ -358,6 +388,7 @@ pub fn write_figures(
                 title: format!("{name}: {laws} against the reference"),
                 y_label: unit.to_string(),
                 curves,
+                min_span: 0.0,
             }
         })
         .collect();
@@ -388,6 +419,7 @@ pub fn write_figures(
                     points: curve_of(&r.samples, |s| s.force_n[i]),
                 })
                 .collect(),
+            min_span: 0.0,
         })
         .collect();
     draw_figure(
@@ -395,6 +427,100 @@ pub fn write_figures(
         &format!("Fig. 4 — commanded rotor forces F1…F4 — {scenario_name}"),
         "force asked of each rotor after limiting to [0, F_max]; grey vertical lines: fault onsets",
         &fig4,
+        onsets_s,
+    )?;
+
+    // Fig. 5: tracking errors e = ξ1 − ξ1d of the true state, which Fig. 3 hides under the
+    // reference line when they are centimetres.
+    let fig5: Vec<Panel> = axes
+        .iter()
+        .enumerate()
+        .map(|(i, (name, unit, angle))| {
+            let scale = if *angle {
+                180.0 / std::f64::consts::PI
+            } else {
+                1.0
+            };
+            Panel {
+                title: format!("{name} tracking error e = ξ1 − ξ1d"),
+                y_label: format!("e_{unit}"),
+                curves: runs
+                    .iter()
+                    .map(|r| Curve {
+                        label: law_label(r.law).to_string(),
+                        color: law_color(r.law),
+                        width: 2,
+                        stroke: if r.law == Law::Dobc {
+                            Stroke::Solid
+                        } else {
+                            Stroke::Dashed
+                        },
+                        points: curve_of(&r.samples, |s| s.tracking_error()[i] * scale),
+                    })
+                    .collect(),
+                min_span: 0.0,
+            }
+        })
+        .collect();
+    draw_figure(
+        &paths[3],
+        &format!("Fig. 5 — tracking errors — {scenario_name}"),
+        "e = true ξ1 − reference ξ1d per axis, both controllers; grey vertical lines: fault onsets",
+        &fig5,
+        onsets_s,
+    )?;
+
+    // Fig. 6: ΔF and ΔF̂ of the motor each onset hits, zoomed on the onset so the observer's
+    // lag shows (at most four onsets).
+    let fig6: Vec<Panel> = onsets_s
+        .iter()
+        .take(4)
+        .map(|&t0| {
+            let window = |s: &&Sample| s.t_s >= t0 - ONSET_ZOOM_S.0 && s.t_s <= t0 + ONSET_ZOOM_S.1;
+            let zoom: Vec<Sample> = first.samples.iter().filter(window).copied().collect();
+            // The motor whose true ΔF changes most over the window.
+            let change = |i: usize| {
+                let (a, b) = (zoom.first(), zoom.last());
+                a.zip(b)
+                    .map_or(0.0, |(a, b)| (b.df_true_n[i] - a.df_true_n[i]).abs())
+            };
+            let m = (0..4)
+                .max_by(|&a, &b| change(a).total_cmp(&change(b)))
+                .unwrap_or(0);
+            let mut curves = vec![Curve {
+                label: format!("true ΔF{}", m + 1),
+                color: TRUE_COLOR,
+                width: 2,
+                stroke: Stroke::Solid,
+                points: curve_of(&zoom, |s| s.df_true_n[m]),
+            }];
+            curves.extend(runs.iter().map(|r| {
+                let z: Vec<Sample> = r.samples.iter().filter(window).copied().collect();
+                Curve {
+                    label: format!("estimate ({} run)", law_label(r.law)),
+                    color: law_color(r.law),
+                    width: 2,
+                    stroke: if r.law == Law::Dobc {
+                        Stroke::Solid
+                    } else {
+                        Stroke::Dashed
+                    },
+                    points: curve_of(&z, |s| s.df_hat_n[m]),
+                }
+            }));
+            Panel {
+                title: format!("onset at {t0} s: motor {}", m + 1),
+                y_label: format!("ΔF{} [N]", m + 1),
+                curves,
+                min_span: 0.0,
+            }
+        })
+        .collect();
+    draw_figure(
+        &paths[4],
+        &format!("Fig. 6 — fault onsets, zoomed — {scenario_name}"),
+        "ΔF and its estimate from 0.2 s before to 1 s after each onset: the estimate's lag; grey line: the onset",
+        &fig6,
         onsets_s,
     )?;
     Ok(paths)
