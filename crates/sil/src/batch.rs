@@ -44,7 +44,7 @@ pub fn run_batch_with(scenario: &Scenario, out: &Path, logs: LogChoice) -> anyho
         .map(|&law| {
             tracing::info!(scenario = %scenario.name, law = law.name(), steps = scenario.steps, "running in process");
             let record = run_in_process(scenario, law);
-            tracing::info!(law = law.name(), wall_s = record.wall_s, steps_per_s = record.steps_per_s(), "run done");
+            tracing::info!(law = law.name(), wall_s = %format!("{:.2}", record.wall_s), steps_per_s = %format!("{:.3e}", record.steps_per_s()), "run done");
             record
         })
         .collect();

@@ -546,14 +546,15 @@ pub fn run_two_process(
             &out.join(law.name()),
             options,
         )?;
+        let speed = flight
+            .plant_summary
+            .get("speed")
+            .and_then(serde_json::Value::as_f64)
+            .unwrap_or(0.0);
         tracing::info!(
             law = law.name(),
-            wall_s = flight.record.wall_s,
-            speed = flight
-                .plant_summary
-                .get("speed")
-                .and_then(serde_json::Value::as_f64)
-                .unwrap_or(0.0),
+            wall_s = %format!("{:.2}", flight.record.wall_s),
+            speed = %format!("{speed:.1}x"),
             "flight done"
         );
         flights.push(flight);
