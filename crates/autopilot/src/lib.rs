@@ -8,13 +8,16 @@
 //!
 //! - [`runner`]: the lockstep and real-time loops, GCS telemetry, failure forwarding.
 //! - [`flight_log`]: the per-step CSV.
+//! - [`flight_ulog`]: the flight as a PX4 ULog (`flight.ulg`).
 //! - [`flight_computer`]: the flight computer with ground stations (`fcs` modes, shaper, detector,
 //!   parameters; GCS requests in, telemetry out).
 
 pub mod flight_computer;
 pub mod flight_log;
+pub mod flight_ulog;
 pub mod runner;
 
 pub use flight_computer::ControlStep;
 pub use flight_log::{FLIGHT_LOG_COLUMNS, FlightLog, ModeColumns};
+pub use flight_ulog::FlightUlog;
 pub use runner::{Ending, Options, Summary, run};

@@ -21,6 +21,7 @@
 
 use crate::flight_computer::{ControlStep, FlightComputer, Start};
 use crate::flight_log::FlightLog;
+use crate::flight_ulog::{BackgroundFile, FlightUlog};
 use anyhow::Context;
 use dobc::Law;
 use link::gcs::{Gcs, GcsConfig};
@@ -46,6 +47,8 @@ pub struct Options {
     pub law: Law,
     /// Per-step flight log file.
     pub flight_log: Option<std::path::PathBuf>,
+    /// The flight as a PX4 ULog file (`crate::flight_ulog`).
+    pub ulog: Option<std::path::PathBuf>,
     /// GCS links.
     pub gcs: Vec<Endpoint>,
     /// Stop when the sim link has been silent this long (wall clock).
@@ -144,6 +147,7 @@ struct FlightLoop<'a> {
     computer: FlightComputer,
     link: AutopilotLink,
     log: Option<FlightLog<File>>,
+    ulog: Option<FlightUlog<BackgroundFile>>,
     gcs: Option<Gcs>,
     plant_stopping: bool,
     refusals_logged: u32,
@@ -176,7 +180,16 @@ impl FlightLoop<'_> {
                     eprintln!("autopilot: dropped a sim-link message: {e}");
                 }
             }
-            AutopilotIn::Sensors(_) | AutopilotIn::Heartbeat | AutopilotIn::Ignored => {}
+            AutopilotIn::Sensors(s) => {
+                if let Some(u) = &mut self.ulog
+                    && u.px4_topics_due()
+                    && let Err(e) = u.sensors(&s)
+                {
+                    eprintln!("autopilot: writing the flight ULog: {e}");
+                    self.ulog = None;
+                }
+            }
+            AutopilotIn::Heartbeat | AutopilotIn::Ignored => {}
         }
         None
     }
@@ -210,6 +223,18 @@ impl FlightLoop<'_> {
                 self.computer.mode_columns(),
             )
             .context("writing the flight log")?;
+        }
+        if let Some(u) = &mut self.ulog {
+            let mode = self.computer.mode_columns();
+            let flagged = self.computer.motor_flagged();
+            let t_us = time_usec(step.t_s);
+            let mut result = u.step(&step, &sample.state, sample.time_usec, mode, flagged);
+            for (severity, text) in self.computer.take_statustexts() {
+                result = result.and_then(|()| u.statustext(t_us, severity, text.as_str()));
+            }
+            result.context("writing the flight ULog")?;
+        } else {
+            self.computer.take_statustexts();
         }
         self.summary.steps += 1;
         self.summary.sim_time_s = step.t_s;
@@ -432,11 +457,31 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         }
         None => None,
     };
+    let ulog = match &options.ulog {
+        Some(path) => {
+            let file =
+                File::create(path).with_context(|| format!("creating {}", path.display()))?;
+            let file = BackgroundFile::new(file)
+                .with_context(|| format!("starting the writer of {}", path.display()))?;
+            Some(
+                FlightUlog::new(
+                    file,
+                    &scenario.name,
+                    options.rate_hz,
+                    scenario.model.vehicle().force_max_n,
+                    &params,
+                )
+                .with_context(|| format!("writing {}", path.display()))?,
+            )
+        }
+        None => None,
+    };
     let mut flight = FlightLoop {
         options,
         computer: FlightComputer::new(scenario, options.rate_hz, params, options.start, port),
         link,
         log,
+        ulog,
         gcs,
         plant_stopping: false,
         refusals_logged: 0,
@@ -473,6 +518,12 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
     };
     if let Some(log) = &mut flight.log {
         log.flush().context("flushing the flight log")?;
+    }
+    if let Some(u) = flight.ulog.take() {
+        u.into_inner()
+            .map_err(anyhow::Error::from)
+            .and_then(|f| Ok(f.finish()?))
+            .context("flushing the flight ULog")?;
     }
     let s = &mut flight.summary;
     s.ending = ending;

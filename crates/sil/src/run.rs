@@ -4,15 +4,18 @@
 //! (`metrics.json`, per-run `steps.csv`, figures, table) plus each process's own log:
 //!
 //! ```text
-//! DIR/<law>/flight.csv        the autopilot's per-step flight log
-//! DIR/<law>/truth.csv         plant-sim's per-step truth log
+//! DIR/<law>/flight.ulg        the autopilot's flight as a PX4 ULog (--logs ulog, all; default)
+//! DIR/<law>/truth.ulg         plant-sim's truth as a ULog (--logs ulog, all)
+//! DIR/<law>/flight.csv        the autopilot's per-step flight log (--logs csv, all)
+//! DIR/<law>/truth.csv         plant-sim's per-step truth log (--logs csv, all)
 //! DIR/<law>/plant-sim.json    plant-sim's run summary (speed, resends, drops, CPU)
 //! DIR/<law>/autopilot.json    the autopilot's run summary (duplicates, gaps, drops, CPU, jitter)
 //! DIR/<law>/plant-sim.log     their standard error
 //! DIR/<law>/autopilot.log
 //! ```
 //!
-//! The report's samples are the two logs joined on sim time (`t_s`; in `--realtime`, the
+//! The report's samples are the two ULogs (with `--logs csv`, the two CSV logs) joined on sim
+//! time (`t_s`; in `--realtime`, the
 //! flight row's `state_t_s`, the sample it used). Only the report sees both logs: the
 //! autopilot never reads the plant's faults.
 //!
@@ -23,13 +26,13 @@
 //! (the same cargo target directory).
 
 use crate::batch::{LAWS, print_outcome};
+use crate::flight_logs::{FLIGHT_ULOG_FILE, LogChoice, TRUTH_ULOG_FILE, join_ulogs};
 use crate::record::{RunRecord, Sample};
 use crate::report::{self, Report};
-use crate::steps_csv::{CsvTable, TIME_COLUMN, samples_from_table};
+use crate::steps_csv::{CsvTable, TIME_COLUMN, join_on, samples_from_table};
 use anyhow::{Context, bail};
 use dobc::Law;
 use scenario::Scenario;
-use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode, Stdio};
@@ -91,6 +94,10 @@ pub struct RunArgs {
     /// Do not pin the two processes to one CPU (the real-time default).
     #[arg(long)]
     pub no_pin: bool,
+    /// Per-step logs to keep besides the metrics and figures: ulog (default: flight.ulg and
+    /// truth.ulg per run), csv (flight.csv and truth.csv), all (both, and steps.csv), none.
+    #[arg(long, value_enum, default_value_t = LogChoice::Ulog)]
+    pub logs: LogChoice,
 }
 
 /// The CPU both lockstep processes share by default: chosen from this process's PID so that
@@ -143,6 +150,8 @@ pub struct FlightOptions {
     pub nice: Option<i8>,
     /// Pin both to this CPU (each child pins itself: `rt::process::CPU_ENV`).
     pub cpu: Option<usize>,
+    /// Per-step logs kept in each run directory.
+    pub logs: LogChoice,
 }
 
 impl std::fmt::Debug for FlightOptions {
@@ -157,6 +166,7 @@ impl std::fmt::Debug for FlightOptions {
             .field("rt_priority", &self.rt_priority)
             .field("nice", &self.nice)
             .field("cpu", &self.cpu)
+            .field("logs", &self.logs)
             .finish()
     }
 }
@@ -174,6 +184,7 @@ impl FlightOptions {
             rt_priority: None,
             nice: None,
             cpu: default_lockstep_cpu(),
+            logs: LogChoice::default(),
         }
     }
 }
@@ -318,6 +329,19 @@ pub fn fly(
 ) -> anyhow::Result<Flight> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let (flight_path, truth_path) = (dir.join(FLIGHT_FILE), dir.join(TRUTH_FILE));
+    let (flight_ulog, truth_ulog) = (dir.join(FLIGHT_ULOG_FILE), dir.join(TRUTH_ULOG_FILE));
+    // The report reads the ULogs unless only CSV is asked for; `none` deletes them after.
+    let use_ulog = options.logs != LogChoice::Csv;
+    let mut plant_log_args: Vec<std::ffi::OsString> = Vec::new();
+    let mut autopilot_log_args: Vec<std::ffi::OsString> = Vec::new();
+    if options.logs.csv() {
+        plant_log_args.extend(["--truth-log".into(), truth_path.clone().into()]);
+        autopilot_log_args.extend(["--flight-log".into(), flight_path.clone().into()]);
+    }
+    if use_ulog {
+        plant_log_args.extend(["--truth-ulog".into(), truth_ulog.clone().into()]);
+        autopilot_log_args.extend(["--ulog".into(), flight_ulog.clone().into()]);
+    }
     let (plant_json, autopilot_json) = (dir.join("plant-sim.json"), dir.join("autopilot.json"));
     let (plant_log, autopilot_log) = (dir.join("plant-sim.log"), dir.join("autopilot.log"));
     for p in [&plant_json, &autopilot_json] {
@@ -366,8 +390,7 @@ pub fn fly(
         .args(["--sim", "udpin:127.0.0.1:0"])
         .args(&scenario_args)
         .args(&mode_args)
-        .arg("--truth-log")
-        .arg(&truth_path)
+        .args(&plant_log_args)
         .arg("--summary")
         .arg(&plant_json)
         .args(&options.plant_args)
@@ -391,8 +414,7 @@ pub fn fly(
         .args(&scenario_args)
         .args(&mode_args)
         .args(["--dobc-en", if law == Law::Dobc { "1" } else { "0" }])
-        .arg("--flight-log")
-        .arg(&flight_path)
+        .args(&autopilot_log_args)
         .arg("--summary")
         .arg(&autopilot_json)
         .args(&options.autopilot_args)
@@ -462,7 +484,16 @@ pub fn fly(
     }
     let plant_summary = read_json(&plant_json)?;
     let autopilot_summary = read_json(&autopilot_json)?;
-    let samples = join_logs(&flight_path, &truth_path, options.realtime)?;
+    let samples = if use_ulog {
+        join_ulogs(&flight_ulog, &truth_ulog, options.realtime)?
+    } else {
+        join_logs(&flight_path, &truth_path, options.realtime)?
+    };
+    if !options.logs.ulog() {
+        for p in [&flight_ulog, &truth_ulog] {
+            let _ = std::fs::remove_file(p);
+        }
+    }
     anyhow::ensure!(
         samples.len() as u64 == scenario.steps + 1 || options.realtime,
         "{} flight: {} joined samples, expected {} (t_k = k dt, k = 0 … {})",
@@ -503,39 +534,10 @@ pub fn join_logs(
     } else {
         TIME_COLUMN
     };
-    let fk = flight
-        .column(key)
-        .with_context(|| format!("{}: no column `{key}`", flight_path.display()))?;
-    let tk = truth
-        .column(TIME_COLUMN)
-        .with_context(|| format!("{}: no column `{TIME_COLUMN}`", truth_path.display()))?;
-    let index: HashMap<u64, usize> = truth
-        .rows
-        .iter()
-        .enumerate()
-        .map(|(i, r)| (r[tk].to_bits(), i))
-        .collect();
-    let mut names = flight.names.clone();
-    let truth_cols: Vec<usize> = (0..truth.names.len())
-        .filter(|&c| c != tk && flight.column(&truth.names[c]).is_none())
-        .collect();
-    names.extend(truth_cols.iter().map(|&c| truth.names[c].clone()));
-    let mut rows = Vec::with_capacity(flight.rows.len());
-    for (line, row) in flight.rows.iter().enumerate() {
-        let t = row[fk];
-        let Some(&i) = index.get(&t.to_bits()) else {
-            bail!(
-                "{} line {}: no row at t_s = {t} in {}",
-                flight_path.display(),
-                line + 2,
-                truth_path.display()
-            );
-        };
-        let mut joined = row.clone();
-        joined.extend(truth_cols.iter().map(|&c| truth.rows[i][c]));
-        rows.push(joined);
-    }
-    samples_from_table(&CsvTable { names, rows }).with_context(|| {
+    // Both carry the wire time µs / 1e6: equal times are equal bits.
+    let joined = join_on(&flight, key, &truth, 0.0)
+        .with_context(|| format!("{} ⋈ {}", flight_path.display(), truth_path.display()))?;
+    samples_from_table(&joined).with_context(|| {
         format!(
             "joining {} and {}",
             flight_path.display(),
@@ -564,20 +566,23 @@ pub fn run_two_process(
             &out.join(law.name()),
             options,
         )?;
+        let speed = flight
+            .plant_summary
+            .get("speed")
+            .and_then(serde_json::Value::as_f64)
+            .unwrap_or(0.0);
         tracing::info!(
             law = law.name(),
-            wall_s = flight.record.wall_s,
-            speed = flight
-                .plant_summary
-                .get("speed")
-                .and_then(serde_json::Value::as_f64)
-                .unwrap_or(0.0),
+            wall_s = %format!("{:.2}", flight.record.wall_s),
+            speed = %format!("{speed:.1}x"),
             "flight done"
         );
         flights.push(flight);
     }
     let records: Vec<RunRecord> = flights.iter().map(|f| f.record.clone()).collect();
-    let report = report::write_report(out, scenario, &records)?;
+    // steps.csv repeats flight.csv and truth.csv: only with --logs all.
+    let report =
+        report::write_report_with(out, scenario, &records, options.logs == LogChoice::All)?;
     Ok((report, flights))
 }
 
@@ -704,6 +709,7 @@ pub fn main(args: &RunArgs) -> anyhow::Result<ExitCode> {
             (None, true) => None,
             (None, false) => default_lockstep_cpu(),
         },
+        logs: args.logs,
     };
     run_and_report(
         &scenario,
