@@ -3,9 +3,9 @@
 //! every 10th, the status topics every 100th, a hand-over to the file every 100th), written to
 //! a real file in the temporary directory: through the writer thread as the autopilot does, on
 //! the calling thread, and encoding alone.
-use autopilot::flight_ulog::BackgroundFile;
 use autopilot::flight_computer::initial_params;
-use autopilot::{FlightUlog, ModeColumns, ControlStep};
+use autopilot::flight_ulog::BackgroundFile;
+use autopilot::{ControlStep, FlightUlog, ModeColumns};
 use criterion::{Criterion, criterion_group, criterion_main};
 use dobc::kinematics::RigidState;
 use dobc::{Law, Reference, State, StepStatus, Vec4};

@@ -6,7 +6,7 @@
 //! valgrind --tool=callgrind target/release/examples/ulog_steps 100000   # minus N = 0, / N
 //! ```
 use autopilot::flight_computer::initial_params;
-use autopilot::{FlightUlog, ModeColumns, ControlStep};
+use autopilot::{ControlStep, FlightUlog, ModeColumns};
 use dobc::kinematics::RigidState;
 use dobc::{Law, Reference, State, StepStatus, Vec4};
 use scenario::Scenario;

@@ -8,8 +8,8 @@
 //! up to the last hand-over. Nothing allocates per step. The autopilot writes through
 //! [`BackgroundFile`], so the file system is off the control path.
 
-use crate::flight_log::ModeColumns;
 use crate::flight_computer::ControlStep;
+use crate::flight_log::ModeColumns;
 use dobc::kinematics::RigidState;
 use fcs::params::ParamStore;
 use link::gcs::Severity;
