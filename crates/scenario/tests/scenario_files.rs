@@ -39,6 +39,7 @@ fn every_file_in_scenarios_loads_and_is_named_after_its_file() {
             "abrupt-fault",
             "gusty",
             "gusty-loss",
+            "hover",
             "hover-position",
             "lost-rotor",
             "noisy",
