@@ -60,6 +60,7 @@ const TRUE_COLOR: RGBColor = RGBColor(0, 0, 0);
 const DOBC_COLOR: RGBColor = RGBColor(0, 90, 200);
 const BACKSTEPPING_COLOR: RGBColor = RGBColor(220, 40, 30);
 const ONSET_COLOR: RGBColor = RGBColor(150, 150, 150);
+const ONSET_TEXT_COLOR: RGBColor = RGBColor(90, 90, 90);
 
 fn law_color(law: Law) -> RGBColor {
     match law {
@@ -113,58 +114,164 @@ fn tick_label(v: f64, span: f64) -> String {
     }
 }
 
-/// The corner of the plot whose box (40 % of the width, 30 % of the height) holds the fewest
-/// curve points: where the legend hides the least.
-fn emptiest_corner(
-    curves: &[Curve],
-    (t0, t1): (f64, f64),
-    (y0, y1): (f64, f64),
-) -> SeriesLabelPosition {
-    let corners = [
-        (SeriesLabelPosition::UpperLeft, false, true),
-        (SeriesLabelPosition::UpperRight, true, true),
-        (SeriesLabelPosition::LowerLeft, false, false),
-        (SeriesLabelPosition::LowerRight, true, false),
-    ];
-    let count = |right: bool, upper: bool| {
-        curves
-            .iter()
-            .flat_map(|c| c.points.iter())
-            .filter(|(t, y)| {
-                let fx = (t - t0) / (t1 - t0);
-                let fy = (y - y0) / (y1 - y0);
-                (if right { fx > 0.6 } else { fx < 0.4 })
-                    && (if upper { fy > 0.7 } else { fy < 0.3 })
-            })
-            .count()
-    };
-    corners
-        .into_iter()
-        .min_by_key(|(_, right, upper)| count(*right, *upper))
-        .map_or(SeriesLabelPosition::UpperLeft, |c| c.0)
+/// A fault onset as the figures mark it: a vertical line at `t_s` labelled `label`
+/// ("motor 2 fault").
+#[derive(Debug, Clone, PartialEq)]
+pub struct Onset {
+    pub t_s: f64,
+    pub label: String,
 }
 
-fn draw_figure(
-    path: &Path,
+impl Onset {
+    /// One onset per distinct start time of `events`, naming the motors it hits.
+    pub fn of_faults(events: &[plant::FaultEvent]) -> Vec<Onset> {
+        let mut times: Vec<f64> = events.iter().map(|e| e.start_s).collect();
+        times.sort_by(f64::total_cmp);
+        times.dedup();
+        times
+            .into_iter()
+            .map(|t| {
+                let mut motors: Vec<usize> = events
+                    .iter()
+                    .filter(|e| e.start_s == t)
+                    .map(|e| e.motor + 1)
+                    .collect();
+                motors.dedup();
+                let label = match motors.as_slice() {
+                    [m] => format!("motor {m} fault"),
+                    ms => format!(
+                        "motors {} fault",
+                        ms.iter()
+                            .map(|m| m.to_string())
+                            .collect::<Vec<_>>()
+                            .join("+")
+                    ),
+                };
+                Onset { t_s: t, label }
+            })
+            .collect()
+    }
+}
+
+/// Height of the figure's header: title, caption and the legend rows under them.
+const HEAD_PX: u32 = 96;
+const LEGEND_ROW_PX: i32 = 26;
+const LEGEND_FONT_PX: u32 = 18;
+
+/// One legend entry per distinct (label, colour, stroke) over all panels, in order of first
+/// appearance: every panel of a figure draws the same kinds of curve, so one legend above the
+/// panels names them all and none sits over data.
+fn legend_entries(panels: &[Panel]) -> Vec<(&str, RGBColor, u32, Stroke)> {
+    let mut out: Vec<(&str, RGBColor, u32, Stroke)> = Vec::new();
+    for c in panels.iter().flat_map(|p| p.curves.iter()) {
+        if !out.iter().any(|e| e.0 == c.label) {
+            out.push((c.label.as_str(), c.color, c.width, c.stroke));
+        }
+    }
+    out
+}
+
+/// Lays the legend entries out in rows of `width_px` (entries wrap); returns each entry's
+/// top-left corner and the number of rows.
+fn legend_layout(text_widths: &[u32], width_px: i32) -> (Vec<(i32, i32)>, i32) {
+    let (x0, sample, gap, spacing) = (30, 40, 8, 36);
+    let (mut x, mut row) = (x0, 0);
+    let mut at = Vec::with_capacity(text_widths.len());
+    for &w in text_widths {
+        let need = sample + gap + w as i32;
+        if x > x0 && x + need > width_px - x0 {
+            (x, row) = (x0, row + 1);
+        }
+        at.push((x, row * LEGEND_ROW_PX));
+        x += need + spacing;
+    }
+    (at, if text_widths.is_empty() { 0 } else { row + 1 })
+}
+
+type DrawResult = anyhow::Result<()>;
+
+fn err<E: std::error::Error + Send + Sync + 'static>(
+    e: plotters::drawing::DrawingAreaErrorKind<E>,
+) -> anyhow::Error {
+    anyhow!("{e}")
+}
+
+fn stroke_sample<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    (x, y): (i32, i32),
+    len: i32,
+    color: RGBColor,
+    width: u32,
+    stroke: Stroke,
+) -> DrawResult
+where
+    DB::ErrorType: 'static,
+{
+    let style = color.stroke_width(width);
+    match stroke {
+        Stroke::Solid => area
+            .draw(&PathElement::new(vec![(x, y), (x + len, y)], style))
+            .map_err(err),
+        Stroke::Dashed => {
+            for k in (0..len).step_by(16) {
+                area.draw(&PathElement::new(
+                    vec![(x + k, y), (x + (k + 10).min(len), y)],
+                    style,
+                ))
+                .map_err(err)?;
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Draws a figure of up to four panels (2 × 2) on `root`: a header with the title, the caption
+/// and the legend, then the panels, each with the fault onsets in its time range as labelled
+/// grey vertical lines.
+fn draw_figure_on<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
     title: &str,
     caption: &str,
     panels: &[Panel],
-    onsets_s: &[f64],
-) -> anyhow::Result<()> {
-    register_font();
-    let root = BitMapBackend::new(path, (WIDTH_PX, HEIGHT_PX)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (head, body) = root.split_vertically(90);
+    onsets: &[Onset],
+) -> DrawResult
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(err)?;
+    let entries = legend_entries(panels);
+    let legend_font = (FONT, LEGEND_FONT_PX).into_font().color(&BLACK);
+    let widths: Vec<u32> = entries
+        .iter()
+        .map(|e| {
+            root.estimate_text_size(e.0, &legend_font)
+                .map_or(10 * e.0.len() as u32, |s| s.0)
+        })
+        .collect();
+    let (at, rows) = legend_layout(&widths, WIDTH_PX as i32);
+    let (head, body) = root.split_vertically(HEAD_PX as i32 + rows * LEGEND_ROW_PX);
     head.draw(&Text::new(
         title.to_string(),
         (30, 12),
         (FONT, 32).into_font().color(&BLACK),
-    ))?;
+    ))
+    .map_err(err)?;
     head.draw(&Text::new(
         caption.to_string(),
         (30, 56),
         (FONT, 20).into_font().color(&RGBColor(70, 70, 70)),
-    ))?;
+    ))
+    .map_err(err)?;
+    for ((label, color, width, stroke), (x, y)) in entries.iter().zip(&at) {
+        let y = HEAD_PX as i32 - 4 + y;
+        stroke_sample(&head, (x + 0, y + 10), 40, *color, *width, *stroke)?;
+        head.draw(&Text::new(
+            label.to_string(),
+            (x + 48, y),
+            legend_font.clone(),
+        ))
+        .map_err(err)?;
+    }
 
     let t_max = panels
         .iter()
@@ -209,14 +316,17 @@ fn draw_figure(
         } else {
             (lo, hi)
         };
-        let (lo, hi) = (lo - 0.08 * span, hi + 0.08 * span);
+        // Headroom above the data for the onset labels.
+        let (lo, hi) = (lo - 0.06 * span, hi + 0.2 * span);
 
         let mut chart = ChartBuilder::on(area)
             .caption(&panel.title, (FONT, 24))
             .margin(12)
+            .margin_right(24)
             .x_label_area_size(50)
-            .y_label_area_size(90)
-            .build_cartesian_2d(t_min..t_max, lo..hi)?;
+            .y_label_area_size(100)
+            .build_cartesian_2d(t_min..t_max, lo..hi)
+            .map_err(err)?;
         let y_tick = |v: &f64| tick_label(*v, hi - lo);
         chart
             .configure_mesh()
@@ -224,56 +334,110 @@ fn draw_figure(
             .y_desc(panel.y_label.as_str())
             .y_label_formatter(&y_tick)
             .axis_desc_style((FONT, 20))
-            .label_style((FONT, 16))
+            .label_style((FONT, 18))
             .light_line_style(RGBColor(235, 235, 235))
-            .draw()?;
-        for &t in onsets_s.iter().filter(|t| (t_min..=t_max).contains(*t)) {
-            chart.draw_series(std::iter::once(PathElement::new(
-                vec![(t, lo), (t, hi)],
-                ONSET_COLOR.stroke_width(1),
-            )))?;
+            .draw()
+            .map_err(err)?;
+        // Labels stack in rows where they would overlap a neighbour's.
+        let onset_font = (FONT, 16).into_font().color(&ONSET_TEXT_COLOR);
+        let mut placed: Vec<(i32, i32, i32)> = Vec::new(); // (row, left, right) in pixels
+        for onset in onsets.iter().filter(|o| (t_min..=t_max).contains(&o.t_s)) {
+            let t = onset.t_s;
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(t, lo), (t, hi)],
+                    ONSET_COLOR.stroke_width(2),
+                )))
+                .map_err(err)?;
+            // The label sits in the headroom, right of the line (left of it near the end).
+            let w = area
+                .estimate_text_size(&onset.label, &onset_font)
+                .map_or(8 * onset.label.len() as i32, |s| s.0 as i32);
+            let right_half = (t - t_min) / (t_max - t_min) > 0.75;
+            let (x, y) = chart.backend_coord(&(t, hi));
+            let (x, y) = (x - area.get_base_pixel().0, y - area.get_base_pixel().1);
+            let (left, right) = if right_half {
+                (x - 6 - w, x - 6)
+            } else {
+                (x + 6, x + 6 + w)
+            };
+            let row = (0..)
+                .find(|r| {
+                    !placed
+                        .iter()
+                        .any(|&(pr, pl, pright)| pr == *r && left < pright + 6 && pl < right + 6)
+                })
+                .unwrap_or(0);
+            placed.push((row, left, right));
+            area.draw(&Text::new(
+                onset.label.clone(),
+                (left, y + 3 + 19 * row),
+                onset_font.clone(),
+            ))
+            .map_err(err)?;
         }
         for c in &panel.curves {
             let style = c.color.stroke_width(c.width);
-            let series = match c.stroke {
-                Stroke::Solid => {
-                    chart.draw_series(LineSeries::new(c.points.iter().copied(), style))?
-                }
-                Stroke::Dashed => chart.draw_series(DashedLineSeries::new(
-                    c.points.iter().copied(),
-                    10,
-                    6,
-                    style,
-                ))?,
-            };
-            let (color, width, stroke) = (c.color, c.width, c.stroke);
-            series
-                .label(c.label.as_str())
-                .legend(move |(x, y)| match stroke {
-                    Stroke::Solid => {
-                        PathElement::new(vec![(x, y), (x + 30, y)], color.stroke_width(width))
-                    }
-                    Stroke::Dashed => {
-                        PathElement::new(vec![(x, y), (x + 12, y)], color.stroke_width(width))
-                    }
-                });
+            match c.stroke {
+                Stroke::Solid => chart
+                    .draw_series(LineSeries::new(c.points.iter().copied(), style))
+                    .map(|_| ()),
+                Stroke::Dashed => chart
+                    .draw_series(DashedLineSeries::new(
+                        c.points.iter().copied(),
+                        10,
+                        6,
+                        style,
+                    ))
+                    .map(|_| ()),
+            }
+            .map_err(err)?;
         }
-        chart
-            .configure_series_labels()
-            .position(emptiest_corner(&panel.curves, (t_min, t_max), (lo, hi)))
-            .legend_area_size(44)
-            .label_font((FONT, 16))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .draw()?;
     }
-    root.present()
-        .map_err(|e| anyhow!("{e}"))
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    root.present().map_err(err)
 }
 
-/// The figures written by [`write_figures`], in order.
+/// Draws the figure as `<stem>.png` and `<stem>.svg` in `dir`; returns both paths.
+fn draw_figure(
+    dir: &Path,
+    stem: &str,
+    title: &str,
+    caption: &str,
+    panels: &[Panel],
+    onsets: &[Onset],
+) -> anyhow::Result<[PathBuf; 2]> {
+    register_font();
+    let png = dir.join(format!("{stem}.png"));
+    let svg = dir.join(format!("{stem}.svg"));
+    draw_figure_on(
+        BitMapBackend::new(&png, (WIDTH_PX, HEIGHT_PX)).into_drawing_area(),
+        title,
+        caption,
+        panels,
+        onsets,
+    )
+    .with_context(|| format!("writing {}", png.display()))?;
+    draw_figure_on(
+        SVGBackend::new(&svg, (WIDTH_PX, HEIGHT_PX)).into_drawing_area(),
+        title,
+        caption,
+        panels,
+        onsets,
+    )
+    .with_context(|| format!("writing {}", svg.display()))?;
+    Ok([png, svg])
+}
+
+/// The figures written by [`write_figures`], in order: each as `<stem>.png` and `<stem>.svg`.
+pub const FIGURE_STEMS: [&str; 5] = [
+    "fig2_fault_estimates",
+    "fig3_tracking",
+    "fig4_forces",
+    "fig5_tracking_errors",
+    "fig6_fault_onsets",
+];
+
+/// The PNG files of [`FIGURE_STEMS`].
 pub const FIGURE_FILES: [&str; 5] = [
     "fig2_fault_estimates.png",
     "fig3_tracking.png",
@@ -282,21 +446,33 @@ pub const FIGURE_FILES: [&str; 5] = [
     "fig6_fault_onsets.png",
 ];
 
+/// The SVG files of [`FIGURE_STEMS`].
+pub const FIGURE_SVG_FILES: [&str; 5] = [
+    "fig2_fault_estimates.svg",
+    "fig3_tracking.svg",
+    "fig4_forces.svg",
+    "fig5_tracking_errors.svg",
+    "fig6_fault_onsets.svg",
+];
+
 /// The zoom of Fig. 6 around each fault onset [s]: from 0.2 s before to 1 s after.
 const ONSET_ZOOM_S: (f64, f64) = (0.2, 1.0);
 
-/// Draws Figs. 2–4 for `runs` into `dir` and returns their paths. `scenario_name` goes into
-/// the titles; `onsets_s` (fault onset times) are drawn as grey vertical lines.
+/// Draws Figs. 2–6 for `runs` into `dir`, each as PNG and SVG, and returns their paths.
+/// `scenario_name` goes into the titles; `onsets` are drawn as labelled grey vertical lines.
+/// Every curve of every run goes on the same panels: with both controllers flown, each panel
+/// overlays them.
 pub fn write_figures(
     dir: &Path,
     scenario_name: &str,
     runs: &[RunRecord],
-    onsets_s: &[f64],
+    onsets: &[Onset],
 ) -> anyhow::Result<Vec<PathBuf>> {
     let Some(first) = runs.first() else {
         return Ok(Vec::new());
     };
-    let paths: Vec<PathBuf> = FIGURE_FILES.iter().map(|f| dir.join(f)).collect();
+    let onsets_s: Vec<f64> = onsets.iter().map(|o| o.t_s).collect();
+    let mut paths: Vec<PathBuf> = Vec::with_capacity(2 * FIGURE_STEMS.len());
     let laws = runs
         .iter()
         .map(|r| law_label(r.law))
@@ -308,18 +484,14 @@ pub fn write_figures(
     let fig2: Vec<Panel> = (0..4)
         .map(|i| {
             let mut curves = vec![Curve {
-                label: format!("true ΔF{} ({} run)", i + 1, law_label(first.law)),
+                label: format!("true ΔF ({} run)", law_label(first.law)),
                 color: TRUE_COLOR,
                 width: 2,
                 stroke: Stroke::Solid,
                 points: curve_of(&first.samples, |s| s.df_true_n[i]),
             }];
             curves.extend(runs.iter().map(|r| Curve {
-                label: format!(
-                    "observer estimate of ΔF{} ({} run)",
-                    i + 1,
-                    law_label(r.law)
-                ),
+                label: format!("estimate of ΔF ({} run)", law_label(r.law)),
                 color: law_color(r.law),
                 width: 2,
                 stroke: if r.law == Law::Dobc {
@@ -343,13 +515,14 @@ pub fn write_figures(
             }
         })
         .collect();
-    draw_figure(
-        &paths[0],
+    paths.extend(draw_figure(
+        dir,
+        "fig2_fault_estimates",
         &format!("Fig. 2 — fault ΔF and its observer estimate, per motor — {scenario_name}"),
-        "ΔF < 0: force lost by the motor; the estimate follows with the lag set by the observer gain A; grey vertical lines: fault onsets",
+        "ΔF < 0: force lost by the motor; the estimate follows with the lag set by the observer gain A; grey lines: fault onsets",
         &fig2,
-        onsets_s,
-    )?;
+        onsets,
+    )?);
 
     // Fig. 3: tracking of φ, θ, ψ (degrees) and h (metres).
     let axes = [
@@ -392,13 +565,14 @@ pub fn write_figures(
             }
         })
         .collect();
-    draw_figure(
-        &paths[1],
+    paths.extend(draw_figure(
+        dir,
+        "fig3_tracking",
         &format!("Fig. 3 — attitude and altitude tracking — {scenario_name}"),
-        "true state of the plant against the reference ξ1d; grey vertical lines: fault onsets",
+        "true state of the plant against the reference ξ1d; grey lines: fault onsets",
         &fig3,
-        onsets_s,
-    )?;
+        onsets,
+    )?);
 
     // Fig. 4: commanded rotor forces.
     let fig4: Vec<Panel> = (0..4)
@@ -422,13 +596,14 @@ pub fn write_figures(
             min_span: 0.0,
         })
         .collect();
-    draw_figure(
-        &paths[2],
+    paths.extend(draw_figure(
+        dir,
+        "fig4_forces",
         &format!("Fig. 4 — commanded rotor forces F1…F4 — {scenario_name}"),
-        "force asked of each rotor after limiting to [0, F_max]; grey vertical lines: fault onsets",
+        "force asked of each rotor after limiting to [0, F_max]; grey lines: fault onsets",
         &fig4,
-        onsets_s,
-    )?;
+        onsets,
+    )?);
 
     // Fig. 5: tracking errors e = ξ1 − ξ1d of the true state, which Fig. 3 hides under the
     // reference line when they are centimetres.
@@ -462,13 +637,14 @@ pub fn write_figures(
             }
         })
         .collect();
-    draw_figure(
-        &paths[3],
+    paths.extend(draw_figure(
+        dir,
+        "fig5_tracking_errors",
         &format!("Fig. 5 — tracking errors — {scenario_name}"),
-        "e = true ξ1 − reference ξ1d per axis, both controllers; grey vertical lines: fault onsets",
+        "e = true ξ1 − reference ξ1d per axis, both controllers; grey lines: fault onsets",
         &fig5,
-        onsets_s,
-    )?;
+        onsets,
+    )?);
 
     // Fig. 6: ΔF and ΔF̂ of the motor each onset hits, zoomed on the onset so the observer's
     // lag shows (at most four onsets).
@@ -488,7 +664,7 @@ pub fn write_figures(
                 .max_by(|&a, &b| change(a).total_cmp(&change(b)))
                 .unwrap_or(0);
             let mut curves = vec![Curve {
-                label: format!("true ΔF{}", m + 1),
+                label: "true ΔF".to_string(),
                 color: TRUE_COLOR,
                 width: 2,
                 stroke: Stroke::Solid,
@@ -497,7 +673,7 @@ pub fn write_figures(
             curves.extend(runs.iter().map(|r| {
                 let z: Vec<Sample> = r.samples.iter().filter(window).copied().collect();
                 Curve {
-                    label: format!("estimate ({} run)", law_label(r.law)),
+                    label: format!("estimate of ΔF ({} run)", law_label(r.law)),
                     color: law_color(r.law),
                     width: 2,
                     stroke: if r.law == Law::Dobc {
@@ -516,12 +692,13 @@ pub fn write_figures(
             }
         })
         .collect();
-    draw_figure(
-        &paths[4],
+    paths.extend(draw_figure(
+        dir,
+        "fig6_fault_onsets",
         &format!("Fig. 6 — fault onsets, zoomed — {scenario_name}"),
-        "ΔF and its estimate from 0.2 s before to 1 s after each onset: the estimate's lag; grey line: the onset",
+        "ΔF and its estimate from 0.2 s before to 1 s after each onset: the estimate's lag",
         &fig6,
-        onsets_s,
-    )?;
+        onsets,
+    )?);
     Ok(paths)
 }

@@ -1,4 +1,4 @@
-//! The run report: `metrics.json`, one `steps.csv` per run, Figs. 2–4, and the side-by-side
+//! The run report: `metrics.json`, one `steps.csv` per run, Figs. 2–6 (PNG and SVG), and the side-by-side
 //! table, all computed from [`RunRecord`]s, whichever way they were produced (in one process,
 //! or joined from the two processes' logs).
 //!
@@ -10,6 +10,9 @@
 //! DIR/fig2_fault_estimates.png     ΔF and ΔF̂ per motor
 //! DIR/fig3_tracking.png            φ, θ, ψ [deg], h [m] against the reference
 //! DIR/fig4_forces.png              F1 … F4
+//! DIR/fig5_tracking_errors.png     e = ξ1 − ξ1d per axis
+//! DIR/fig6_fault_onsets.png        ΔF and ΔF̂ zoomed on each onset
+//! DIR/fig*.svg                     the same figures as SVG
 //! ```
 
 use crate::metrics::{self, CriteriaOutcome, CriterionFailure, RunMetrics};
@@ -143,7 +146,7 @@ pub fn write_report_with(
         steps_csv::write_steps_file(&path, &record.samples)?;
         report.files.push(path);
     }
-    let onsets: Vec<f64> = scenario.faults.events().iter().map(|e| e.start_s).collect();
+    let onsets = plots::Onset::of_faults(scenario.faults.events());
     report.files.extend(
         plots::write_figures(out, &scenario.name, runs, &onsets).context("drawing figures")?,
     );

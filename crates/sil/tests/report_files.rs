@@ -1,6 +1,6 @@
 //! What `write_report` leaves in the report directory: `metrics.json` with the contract's
-//! shape, the per-step CSV logs (and that they read back to the same records), and the three
-//! PNG figures.
+//! shape, the per-step CSV logs (and that they read back to the same records), and the
+//! figures as PNG and SVG.
 
 mod common;
 
@@ -197,8 +197,147 @@ fn png_size(path: &PathBuf) -> (u32, u32) {
     (w, h)
 }
 
+/// What a figure's SVG holds: its size, its text, and the vertices of each polyline of `stroke`
+/// colour (plotters draws a solid curve as one polyline).
+struct Svg {
+    size: (String, String),
+    texts: Vec<(f64, String)>,
+    polylines: Vec<(String, Vec<(f64, f64)>)>,
+}
+
+fn parse_svg(path: &PathBuf) -> Svg {
+    use quick_xml::events::Event;
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(
+        text.starts_with("<svg"),
+        "{} does not start with <svg",
+        path.display()
+    );
+    let mut reader = quick_xml::Reader::from_str(&text);
+    let attr = |e: &quick_xml::events::BytesStart, name: &str| -> String {
+        e.try_get_attribute(name)
+            .ok()
+            .flatten()
+            .map(|a| String::from_utf8_lossy(&a.value).into_owned())
+            .unwrap_or_default()
+    };
+    let mut svg = Svg {
+        size: (String::new(), String::new()),
+        texts: Vec::new(),
+        polylines: Vec::new(),
+    };
+    let (mut depth, mut text_y) = (0usize, None);
+    loop {
+        match reader.read_event() {
+            Ok(Event::Eof) => break,
+            Ok(Event::Start(e)) => {
+                if depth == 0 {
+                    assert_eq!(e.name().as_ref(), b"svg", "{}: root", path.display());
+                    svg.size = (attr(&e, "width"), attr(&e, "height"));
+                }
+                if e.name().as_ref() == b"text" {
+                    text_y = attr(&e, "y").parse::<f64>().ok();
+                }
+                depth += 1;
+            }
+            Ok(Event::End(_)) => depth -= 1,
+            Ok(Event::Empty(e)) if e.name().as_ref() == b"polyline" => {
+                let points = attr(&e, "points")
+                    .split_whitespace()
+                    .filter_map(|p| p.split_once(','))
+                    .map(|(x, y)| (x.parse().unwrap(), y.parse().unwrap()))
+                    .collect();
+                svg.polylines.push((attr(&e, "stroke"), points));
+            }
+            Ok(Event::Text(t)) => {
+                if let Some(y) = text_y {
+                    svg.texts.push((y, t.decode().unwrap().trim().to_string()));
+                }
+            }
+            Ok(_) => {}
+            Err(e) => panic!("{} is not well-formed XML: {e}", path.display()),
+        }
+    }
+    assert_eq!(depth, 0, "{}: unclosed elements", path.display());
+    svg
+}
+
 #[test]
-fn the_three_figures_are_non_trivial_pngs() {
+fn every_figure_is_also_a_valid_svg_with_its_curves_legend_and_onset_labels() {
+    let (dir, report) = written();
+    // (panels, legend labels) per figure; the paper scenario's onsets are 8, 12, 16 s on
+    // motors 1, 2, 3, labelled on every full-length panel and on its own zoom panel in Fig. 6.
+    let estimate = [
+        "estimate of ΔF (DOBC run)",
+        "estimate of ΔF (backstepping run)",
+    ];
+    let laws = ["DOBC", "backstepping"];
+    let expected: [(usize, &[&str]); 5] = [
+        (4, &estimate),
+        (4, &laws),
+        (4, &laws),
+        (4, &laws),
+        (3, &estimate),
+    ];
+    for (name, (panels, legend)) in sil::plots::FIGURE_SVG_FILES.iter().zip(expected) {
+        let path = dir.path().join(name);
+        assert!(
+            report.files.contains(&path),
+            "{name} not listed in the report"
+        );
+        let svg = parse_svg(&path);
+        assert_eq!(svg.size, ("1600".into(), "1100".into()), "{name}");
+        // DOBC is drawn solid: one polyline per panel with the curve's points, plus the
+        // short legend sample (2 points).
+        let dobc: Vec<&Vec<(f64, f64)>> = svg
+            .polylines
+            .iter()
+            .filter(|(stroke, _)| stroke == "#005AC8")
+            .map(|(_, p)| p)
+            .collect();
+        let curves: Vec<_> = dobc.iter().filter(|p| p.len() > 50).collect();
+        assert_eq!(curves.len(), panels, "{name}: DOBC curves");
+        assert_eq!(
+            dobc.len(),
+            panels + 1,
+            "{name}: DOBC curves and legend sample"
+        );
+        // Each legend label once, above every data point (outside the plots).
+        let top_of_data = curves
+            .iter()
+            .flat_map(|p| p.iter().map(|q| q.1))
+            .fold(f64::INFINITY, f64::min);
+        for label in legend {
+            let at: Vec<f64> = svg
+                .texts
+                .iter()
+                .filter(|t| t.1 == *label)
+                .map(|t| t.0)
+                .collect();
+            assert_eq!(at.len(), 1, "{name}: legend `{label}` in {:?}", svg.texts);
+            assert!(
+                at[0] + 20.0 < top_of_data,
+                "{name}: legend `{label}` at y = {} over data from y = {top_of_data}",
+                at[0]
+            );
+        }
+        let count = |s: &str| svg.texts.iter().filter(|t| t.1 == s).count();
+        for (m, label) in ["motor 1 fault", "motor 2 fault", "motor 3 fault"]
+            .iter()
+            .enumerate()
+        {
+            let want = if panels == 3 { 1 } else { 4 };
+            assert_eq!(
+                count(label),
+                want,
+                "{name}: onset label `{label}` (onset {m})"
+            );
+        }
+    }
+}
+
+#[test]
+fn every_figure_is_a_non_trivial_png() {
     let (dir, report) = written();
     for name in sil::plots::FIGURE_FILES {
         let path = dir.path().join(name);
