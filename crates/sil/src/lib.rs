@@ -20,6 +20,7 @@ pub mod closed_loop;
 pub mod flight_logs;
 pub mod metrics;
 pub mod plots;
+pub mod progress;
 pub mod record;
 pub mod report;
 pub mod run;

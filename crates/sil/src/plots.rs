@@ -264,7 +264,7 @@ where
     .map_err(err)?;
     for ((label, color, width, stroke), (x, y)) in entries.iter().zip(&at) {
         let y = HEAD_PX as i32 - 4 + y;
-        stroke_sample(&head, (x + 0, y + 10), 40, *color, *width, *stroke)?;
+        stroke_sample(&head, (*x, y + 10), 40, *color, *width, *stroke)?;
         head.draw(&Text::new(
             label.to_string(),
             (x + 48, y),

@@ -27,6 +27,7 @@
 
 use crate::batch::{LAWS, print_outcome};
 use crate::flight_logs::{FLIGHT_ULOG_FILE, LogChoice, TRUTH_ULOG_FILE, join_ulogs};
+use crate::progress::{SimProgress, TruthLogTail};
 use crate::record::{RunRecord, Sample};
 use crate::report::{self, Report};
 use crate::steps_csv::{CsvTable, TIME_COLUMN, join_on, samples_from_table};
@@ -442,7 +443,16 @@ pub fn fly(
     );
 
     let (mut plant_status, mut autopilot_status) = (None, None);
+    // Progress from the sim time of plant-sim's truth log, read only when a bar can show.
+    let mut progress = SimProgress::new(law.name(), scenario.duration_s);
+    let mut truth_tail =
+        TruthLogTail::new(if use_ulog { &truth_ulog } else { &truth_path }, use_ulog);
+    let mut polled = Instant::now();
     while plant_status.is_none() || autopilot_status.is_none() {
+        if progress.drawable() && polled.elapsed() >= Duration::from_millis(100) {
+            progress.set(truth_tail.poll());
+            polled = Instant::now();
+        }
         if plant_status.is_none() {
             plant_status = plant.try_wait()?;
         }
@@ -467,6 +477,7 @@ pub fn fly(
         }
         std::thread::sleep(Duration::from_millis(5));
     }
+    progress.finish();
     let ok = |s: Option<std::process::ExitStatus>| s.is_some_and(|s| s.success());
     if !ok(plant_status) || !ok(autopilot_status) {
         let show = |s: Option<std::process::ExitStatus>| {

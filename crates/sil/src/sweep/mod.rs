@@ -148,20 +148,6 @@ pub fn emit(campaign: &Campaign, index: u64, dir: &Path) -> anyhow::Result<PathB
     Ok(path)
 }
 
-fn progress(total: u64) -> indicatif::ProgressBar {
-    // indicatif draws nothing when stderr is not a terminal.
-    let bar = indicatif::ProgressBar::with_draw_target(
-        Some(total),
-        indicatif::ProgressDrawTarget::stderr(),
-    );
-    if let Ok(style) = indicatif::ProgressStyle::with_template(
-        "{bar:40} {pos}/{len} samples  {per_sec}  ETA {eta}  ({elapsed})",
-    ) {
-        bar.set_style(style);
-    }
-    bar
-}
-
 /// Flies `first..end` into the table at `path`; returns the metadata written and whether a
 /// signal cut it short. Prints the timing line.
 fn fly(
@@ -173,7 +159,7 @@ fn fly(
     let (first, end) = (meta.first, meta.end);
     let shutdown = rt::Shutdown::install().context("installing the Ctrl-C handler")?;
     let mut writer = TableWriter::create(path, campaign, meta)?;
-    let bar = progress(end - first);
+    let bar = crate::progress::count_bar(end - first, "samples");
     let (start, cpu0) = (Instant::now(), rt::cpu_time_s());
     let stop = || shutdown.requested();
     let outcome = runner::run_range(campaign, first, end, threads, &stop, |row| {
