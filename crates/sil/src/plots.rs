@@ -316,8 +316,43 @@ where
         } else {
             (lo, hi)
         };
-        // Headroom above the data for the onset labels.
-        let (lo, hi) = (lo - 0.06 * span, hi + 0.2 * span);
+        // Onset labels go in rows above the data, right of their line (left of it in the
+        // last quarter), stacked where they would overlap a neighbour; the headroom is made
+        // tall enough for the rows, so a label never covers a curve.
+        let onset_font = (FONT, 16).into_font().color(&ONSET_TEXT_COLOR);
+        let (area_w, area_h) = area.dim_in_pixel();
+        let plot_w = (area_w as f64 - 100.0 - 36.0).max(1.0);
+        let plot_h = (area_h as f64 - 34.0 - 50.0 - 24.0).max(1.0);
+        let in_range: Vec<&Onset> = onsets
+            .iter()
+            .filter(|o| (t_min..=t_max).contains(&o.t_s))
+            .collect();
+        let mut placed: Vec<(i32, i32, i32)> = Vec::new(); // (row, left, right) in plot pixels
+        for onset in &in_range {
+            let w = area
+                .estimate_text_size(&onset.label, &onset_font)
+                .map_or(8 * onset.label.len() as i32, |s| s.0 as i32);
+            let frac = (onset.t_s - t_min) / (t_max - t_min);
+            let x = (frac * plot_w) as i32;
+            let (left, right) = if frac > 0.75 {
+                (x - 6 - w, x - 6)
+            } else {
+                (x + 6, x + 6 + w)
+            };
+            let row = (0..)
+                .find(|r| {
+                    !placed
+                        .iter()
+                        .any(|&(pr, pl, pright)| pr == *r && left < pright + 6 && pl < right + 6)
+                })
+                .unwrap_or(0);
+            placed.push((row, left, right));
+        }
+        let rows = placed.iter().map(|p| p.0 + 1).max().unwrap_or(0);
+        let pad_px = (f64::from(rows) * 19.0 + 8.0).min(0.5 * plot_h);
+        let below = 0.06 * span;
+        let pad = (pad_px * (span + below) / (plot_h - pad_px)).max(0.06 * span);
+        let (lo, hi) = (lo - below, hi + pad);
 
         let mut chart = ChartBuilder::on(area)
             .caption(&panel.title, (FONT, 24))
@@ -338,10 +373,7 @@ where
             .light_line_style(RGBColor(235, 235, 235))
             .draw()
             .map_err(err)?;
-        // Labels stack in rows where they would overlap a neighbour's.
-        let onset_font = (FONT, 16).into_font().color(&ONSET_TEXT_COLOR);
-        let mut placed: Vec<(i32, i32, i32)> = Vec::new(); // (row, left, right) in pixels
-        for onset in onsets.iter().filter(|o| (t_min..=t_max).contains(&o.t_s)) {
+        for onset in &in_range {
             let t = onset.t_s;
             chart
                 .draw_series(std::iter::once(PathElement::new(
@@ -349,29 +381,22 @@ where
                     ONSET_COLOR.stroke_width(2),
                 )))
                 .map_err(err)?;
-            // The label sits in the headroom, right of the line (left of it near the end).
-            let w = area
-                .estimate_text_size(&onset.label, &onset_font)
-                .map_or(8 * onset.label.len() as i32, |s| s.0 as i32);
-            let right_half = (t - t_min) / (t_max - t_min) > 0.75;
-            let (x, y) = chart.backend_coord(&(t, hi));
-            let (x, y) = (x - area.get_base_pixel().0, y - area.get_base_pixel().1);
-            let (left, right) = if right_half {
-                (x - 6 - w, x - 6)
-            } else {
-                (x + 6, x + 6 + w)
-            };
-            let row = (0..)
-                .find(|r| {
-                    !placed
-                        .iter()
-                        .any(|&(pr, pl, pright)| pr == *r && left < pright + 6 && pl < right + 6)
-                })
-                .unwrap_or(0);
-            placed.push((row, left, right));
+        }
+        // Labels over the lines (on white), in the headroom.
+        let (x0, y0) = chart.backend_coord(&(t_min, hi));
+        let base = area.get_base_pixel();
+        for &(row, left, right) in &placed {
+            let (x, y) = (x0 - base.0 + left, y0 - base.1 + 3 + 19 * row);
+            area.draw(&Rectangle::new(
+                [(x - 2, y), (x0 - base.0 + right + 2, y + 18)],
+                WHITE.filled(),
+            ))
+            .map_err(err)?;
+        }
+        for (onset, &(row, left, _)) in in_range.iter().zip(&placed) {
             area.draw(&Text::new(
                 onset.label.clone(),
-                (left, y + 3 + 19 * row),
+                (x0 - base.0 + left, y0 - base.1 + 3 + 19 * row),
                 onset_font.clone(),
             ))
             .map_err(err)?;
