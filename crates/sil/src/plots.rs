@@ -136,6 +136,7 @@ impl Onset {
                     .filter(|e| e.start_s == t)
                     .map(|e| e.motor + 1)
                     .collect();
+                motors.sort_unstable();
                 motors.dedup();
                 let label = match motors.as_slice() {
                     [m] => format!("motor {m} fault"),
@@ -726,4 +727,60 @@ pub fn write_figures(
         onsets,
     )?);
     Ok(paths)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use plant::{FaultEvent, FaultKind};
+
+    fn event(motor: usize, start_s: f64) -> FaultEvent {
+        FaultEvent {
+            motor,
+            start_s,
+            ramp_s: 0.0,
+            end_s: None,
+            kind: FaultKind::Offset {
+                bias_n: 1.0,
+                amp_n: 0.0,
+                omega_rad_s: 0.0,
+                phase_rad: 0.0,
+            },
+        }
+    }
+
+    #[test]
+    fn onsets_are_labelled_with_the_motors_they_hit_in_time_order() {
+        let onsets = Onset::of_faults(&[
+            event(2, 12.0),
+            event(0, 8.0),
+            event(3, 12.0),
+            event(2, 12.0),
+        ]);
+        assert_eq!(
+            onsets,
+            [
+                Onset {
+                    t_s: 8.0,
+                    label: "motor 1 fault".into()
+                },
+                Onset {
+                    t_s: 12.0,
+                    label: "motors 3+4 fault".into()
+                },
+            ]
+        );
+        assert!(Onset::of_faults(&[]).is_empty());
+    }
+
+    #[test]
+    fn legend_entries_wrap_onto_a_new_row_when_the_figure_is_full() {
+        // 30 px margin, 40 px sample + 8 px gap + text, 36 px between entries.
+        let (at, rows) = legend_layout(&[100, 100], 1600);
+        assert_eq!((at, rows), (vec![(30, 0), (214, 0)], 1));
+        let (at, rows) = legend_layout(&[700, 700, 100], 1600);
+        assert_eq!(rows, 2);
+        assert_eq!(at[2], (30, LEGEND_ROW_PX));
+        assert_eq!(legend_layout(&[], 1600).1, 0);
+    }
 }

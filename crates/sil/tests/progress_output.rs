@@ -46,6 +46,22 @@ fn the_progress_bar_shows_on_a_terminal_and_never_on_a_pipe() {
     );
     assert!(!has_progress(&stderr), "progress on a pipe:\n{stderr:?}");
 
+    // `sil batch` on a pipe: nothing but the table on stdout, and no escape codes anywhere.
+    let batch = Command::new(sil)
+        .args([
+            "batch",
+            concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/paper.toml"),
+        ])
+        .arg("--out")
+        .arg(dir.path().join("batch"))
+        .env("RUST_LOG", "warn")
+        .env("TERM", "xterm")
+        .output()
+        .expect("sil runs");
+    let out = String::from_utf8_lossy(&batch.stdout) + String::from_utf8_lossy(&batch.stderr);
+    assert!(batch.status.success(), "sil batch failed: {out}");
+    assert!(!has_progress(&out), "progress on a pipe:\n{out:?}");
+
     // `script -qec CMD /dev/null` runs CMD on a pty and copies what it drew to stdout.
     let cmd = format!(
         "RUST_LOG=warn {sil} run {} --out {}",
