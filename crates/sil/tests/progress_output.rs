@@ -1,7 +1,7 @@
 //! `sil run` draws its progress bar on a terminal only: the same long flights, once with
 //! stderr piped (no bar, no escape codes) and once on a pseudo-terminal made by util-linux
 //! `script` (the bar shows: the check above can fail). `sil batch` flies a 25 s flight in
-//! 0.3 s, under the bar's 2 s delay, so `sil run` (about 35x real time) is the one tested.
+//! under 0.1 s, far under the bar's 2 s delay, so `sil run` (about 35x real time) is the one tested.
 
 use std::process::Command;
 
