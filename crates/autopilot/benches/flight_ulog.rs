@@ -52,6 +52,7 @@ fn bench_into<W: std::io::Write>(c: &mut Criterion, name: &str, out: W) {
         },
         controls: [0.5; 4],
         armed: true,
+        position: None,
     };
     let state = RigidState::default();
     let mode = ModeColumns {

@@ -35,6 +35,7 @@ fn main() {
         },
         controls: [0.5; 4],
         armed: true,
+        position: None,
     };
     let mode = ModeColumns {
         dobc_en: true,

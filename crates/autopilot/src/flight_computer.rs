@@ -6,7 +6,10 @@
 //!
 //! 1. [`fcs::modes::FlightControl::step`] with the measured state → the C² reference
 //!    (takeoff, hold, OFFBOARD setpoints and land all go through `fcs::shaper`; AUTO.MISSION
-//!    flies the scenario trajectory) and the armed flag;
+//!    flies the scenario trajectory) and the armed flag; a scenario that flies positions
+//!    (`reference.x_m`/`y_m` or `[[waypoint]]`s) has its φd, θd set in AUTO.MISSION by
+//!    [`scenario::PositionFrontEnd`] from the NED position and velocity received, as `sil batch`
+//!    does from the plant's truth;
 //! 2. armed: one `dobc::Dobc::step` (observer eq. (13) corrected, law eqs. (25)–(26),
 //!    limiting); disarmed: zero force, observer not advanced (it restarts with ΔF̂ = 0 on
 //!    arming);
@@ -33,7 +36,7 @@ use link::gcs::{
 };
 use link::sim::time_usec;
 use link::{AutopilotLink, CommandOutcome, FailureCommand, LinkError};
-use scenario::{OutputMapping, Scenario, Trajectory};
+use scenario::{OutputMapping, PositionFrontEnd, Scenario, Trajectory};
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
@@ -52,6 +55,9 @@ pub struct ControlStep {
     pub controls: [f64; 4],
     /// Motors armed.
     pub armed: bool,
+    /// What the outer position loop saw and did, when it set φd and θd at this step (the
+    /// scenario flies positions and AUTO.MISSION flew it).
+    pub position: Option<scenario::PositionSample>,
 }
 
 // Sim-link health (docs/reliability.md): silent/restarted plant, sim-link drop reports.
@@ -81,6 +87,8 @@ pub struct FlightComputer {
     dt_s: f64,
     output: OutputMapping,
     trajectory: Trajectory,
+    /// The position loop's front end when the scenario flies positions.
+    position_front: Option<PositionFrontEnd>,
     start: Start,
     params: ParamStore,
     fc: Option<FlightControl>,
@@ -283,6 +291,7 @@ impl FlightComputer {
             dt_s: 1.0 / rate_hz,
             output: scenario.output,
             trajectory: scenario.reference.clone(),
+            position_front: PositionFrontEnd::for_scenario(scenario),
             start,
             params,
             fc: None,
@@ -596,7 +605,20 @@ impl FlightComputer {
         });
         // Outside AUTO.MISSION the trajectory's start is passed too: it tells `fcs` a
         // mission is available (AUTO.MISSION can be selected and is blended in from there).
-        let mission_reference = Some(self.trajectory.eval(fc.mission_time_s(t_s).unwrap_or(0.0)));
+        // A scenario flying positions: in AUTO.MISSION the position loop sets φd, θd from the
+        // NED state received (its filter advances only while it flies).
+        let mission_time_s = fc.mission_time_s(t_s);
+        let (mission_reference, position) = match (&mut self.position_front, mission_time_s) {
+            (Some(front), Some(tm)) => {
+                let (p, v) = (state.position_ned_m, state.velocity_ned_m_s);
+                let (r, sample) = front.reference(tm, [p.x, p.y, p.z], [v.x, v.y, v.z]);
+                (Some(r), Some(sample))
+            }
+            _ => (
+                Some(self.trajectory.eval(mission_time_s.unwrap_or(0.0))),
+                None,
+            ),
+        };
         let gcs_silence_s = self
             .port
             .as_ref()
@@ -668,6 +690,7 @@ impl FlightComputer {
             status,
             controls,
             armed: out.armed,
+            position: position.filter(|_| out.mode == FlightMode::Mission && out.armed),
         }
     }
 

@@ -34,6 +34,7 @@ struct Ids {
     sensors: MsgId,
     status: MsgId,
     failure_detector: MsgId,
+    position: MsgId,
 }
 
 /// What the flight computer's status looked like when last logged.
@@ -139,6 +140,7 @@ impl<W: Write> FlightUlog<W> {
             sensors: sub(&schema::SENSOR_COMBINED)?,
             status: sub(&schema::VEHICLE_STATUS)?,
             failure_detector: sub(&schema::FAILURE_DETECTOR_STATUS)?,
+            position: sub(&schema::DOBC_POSITION)?,
         };
         w.flush()?;
         Ok(Self {
@@ -202,6 +204,23 @@ impl<W: Write> FlightUlog<W> {
                     .f32s(&step.controls)
                     .bool(step.armed);
             })?;
+            if let Some(p) = &step.position {
+                let hr = &p.reference;
+                let index = |i: Option<usize>| i.map_or(-1, |i| i32::try_from(i).unwrap_or(-1));
+                w.data(ids.position, |e| {
+                    e.u64(t)
+                        .f64s(&p.pos_ne_m)
+                        .f64s(&p.vel_ne_m_s)
+                        .f64s(&hr.pos_ne_m)
+                        .f64s(&hr.vel_ne_m_s)
+                        .f64s(&hr.acc_ne_m_s2)
+                        .i32(index(p.target))
+                        .i32(index(p.reached))
+                        .bool(p.complete)
+                        .f64(p.cross_track_m.unwrap_or(f64::NAN))
+                        .bool(p.tilt_limited);
+                })?;
+            }
             if k % self.px4_every == 0 {
                 let q = state.attitude;
                 let (p, v) = (state.position_ned_m, state.velocity_ned_m_s);
@@ -228,10 +247,15 @@ impl<W: Write> FlightUlog<W> {
                         .f32s(&[0.0, 0.0, thrust]);
                 })?;
                 let nan = f64::NAN;
+                // The horizontal reference when the position loop flew, else not controlled.
+                let (xy, vxy, axy) = step.position.map_or(([nan; 2], [nan; 2], [nan; 2]), |p| {
+                    let hr = p.reference;
+                    (hr.pos_ne_m, hr.vel_ne_m_s, hr.acc_ne_m_s2)
+                });
                 w.data(ids.local_position_setpoint, |e| {
                     e.u64(t).f32s(&[
-                        nan, nan, -r.pos[3], nan, nan, -r.vel[3], nan, nan, -r.acc[3], r.pos[2],
-                        r.vel[2],
+                        xy[0], xy[1], -r.pos[3], vxy[0], vxy[1], -r.vel[3], axy[0], axy[1],
+                        -r.acc[3], r.pos[2], r.vel[2],
                     ]);
                 })?;
                 w.data(ids.motors, |e| {

@@ -16,12 +16,14 @@
 
 mod error;
 mod overrides;
+mod position_front;
 mod raw;
 mod trajectory;
 mod validate;
 
 pub use error::{Location, Problem, ScenarioError};
 pub use overrides::{OverrideError, get_key, set_key};
+pub use position_front::{PositionFrontEnd, PositionSample};
 pub use trajectory::{
     Harmonic, HorizontalTrajectory, Jet4, SmoothStep, Term, Trajectory, sum_jet4,
 };

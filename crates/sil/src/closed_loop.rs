@@ -9,22 +9,20 @@
 //! A scenario that flies the outer position loop (`reference.x_m`/`y_m` or `[[waypoint]]`s,
 //! rigid body only) runs [`run_position_in_process`]: at each sample the horizontal reference
 //! (terms, or the waypoint follower given the vehicle's position) and the plant's true
-//! horizontal position and velocity go through `fcs::position::PositionLoop`, whose φd, θd
-//! and derivatives replace the first two axes of the reference before the same
-//! [`ClosedLoop::control`]. The scenario's state noise has no horizontal terms, so the loop sees
+//! horizontal position and velocity go through [`scenario::PositionFrontEnd`] (the
+//! `fcs::position::PositionLoop` the autopilot also flies), whose φd, θd and derivatives
+//! replace the first two axes of the reference before the same [`ClosedLoop::control`]. The scenario's state noise has no horizontal terms, so the loop sees
 //! the true horizontal state.
 //!
 //! No heap allocation per step: the sample log is reserved up front (tested in
 //! `tests/no_allocation_in_step.rs`).
 
-use crate::record::{PositionSample, RunRecord, Sample};
+use crate::record::{RunRecord, Sample};
 use dobc::kinematics::paper_state;
 use dobc::{Dobc, Gains, Law, Model, Reference, State};
-use fcs::position::{HorizontalState, Jet, OtherAxes, PositionLoop};
-use fcs::waypoints::WaypointFollower;
 use plant::Plant;
 use plant::sensors::Sensors;
-use scenario::{Horizontal, Scenario};
+use scenario::{PositionFrontEnd, Scenario};
 use std::time::Instant;
 
 /// A plant, the sensors the controller looks through, and the controller, stepped in lockstep
@@ -177,97 +175,12 @@ pub fn simulate(
     }
 }
 
-/// Where the horizontal reference comes from.
-#[derive(Debug)]
-enum Source<'a> {
-    Terms(&'a scenario::HorizontalTrajectory),
-    Waypoints(WaypointFollower),
-}
-
-/// The position-loop front end of one run: the horizontal reference source and the loop.
-#[derive(Debug)]
-pub struct PositionFrontEnd<'a> {
-    scenario: &'a Scenario,
-    source: Source<'a>,
-    position_loop: PositionLoop,
-}
-
-impl<'a> PositionFrontEnd<'a> {
-    /// The front end for `scenario`, or `None` when it flies attitude references.
-    pub fn for_scenario(scenario: &'a Scenario) -> Option<Self> {
-        let source = match &scenario.horizontal {
-            Horizontal::Attitude => return None,
-            Horizontal::Position(traj) => Source::Terms(traj),
-            Horizontal::Waypoints(w) => Source::Waypoints(WaypointFollower::new(
-                w.clone(),
-                scenario.start_ne_m(),
-                0.0,
-                scenario.position.leg_accel_max_m_s2,
-            )),
-        };
-        // The configuration was validated for this period when the scenario was loaded.
-        let position_loop = PositionLoop::new(scenario.position.config, scenario.dt_s).ok()?;
-        Some(Self {
-            scenario,
-            source,
-            position_loop,
-        })
-    }
-
-    /// The inner-loop reference at `t_s` with the vehicle in `truth`: the scenario's ψ and h
-    /// axes, φd and θd from the position loop. Returns it with the position sample to log.
-    pub fn reference(
-        &mut self,
-        t_s: f64,
-        truth: &dobc::kinematics::RigidState,
-    ) -> (Reference, PositionSample) {
-        let p = truth.position_ned_m;
-        let v = truth.velocity_ned_m_s;
-        let hs = HorizontalState {
-            pos_ne_m: [p.x, p.y],
-            vel_ne_m_s: [v.x, v.y],
-        };
-        let mut sample = PositionSample {
-            t_s,
-            pos_ne_m: hs.pos_ne_m,
-            vel_ne_m_s: hs.vel_ne_m_s,
-            ..PositionSample::default()
-        };
-        let hr = match &mut self.source {
-            Source::Terms(traj) => traj.eval(t_s),
-            Source::Waypoints(f) => {
-                let st = f.step(t_s, hs.pos_ne_m);
-                sample.target = Some(st.target);
-                sample.reached = st.reached;
-                sample.complete = st.complete;
-                if st.on_leg {
-                    let (from, dir) = f.leg().line();
-                    let (dx, dy) = (hs.pos_ne_m[0] - from[0], hs.pos_ne_m[1] - from[1]);
-                    sample.cross_track_m = Some((dx * dir[1] - dy * dir[0]).abs());
-                }
-                st.reference
-            }
-        };
-        sample.reference = hr;
-        let mut reference = self.scenario.reference.eval(t_s);
-        let h = self.scenario.reference.jet4(3, t_s);
-        let other = OtherAxes {
-            yaw_rad: Jet::new(reference.pos[2], reference.vel[2], reference.acc[2]),
-            h_acc_m_s2: Jet::new(h[2], h[3], h[4]),
-        };
-        let out = self.position_loop.step(&hr, &hs, &other);
-        sample.tilt_limited = out.tilt_limited;
-        out.apply(&mut reference);
-        (reference, sample)
-    }
-}
-
 /// Runs `closed_loop` for samples k = 0 … `steps` with φd, θd from `front` (the position loop)
 /// and ψd, hd from the scenario, and returns the record with its position samples.
 pub fn simulate_position(
     mut closed_loop: ClosedLoop,
     steps: u64,
-    mut front: PositionFrontEnd<'_>,
+    mut front: PositionFrontEnd,
 ) -> RunRecord {
     let law = closed_loop.controller().law();
     let n = usize::try_from(steps).map_or(0, |n| n.saturating_add(1));
@@ -276,7 +189,8 @@ pub fn simulate_position(
     let start = Instant::now();
     for k in 0..=steps {
         let truth = closed_loop.plant().truth();
-        let (r, p) = front.reference(closed_loop.time_s(), &truth.state);
+        let (p, v) = (truth.state.position_ned_m, truth.state.velocity_ned_m_s);
+        let (r, p) = front.reference(closed_loop.time_s(), [p.x, p.y, p.z], [v.x, v.y, v.z]);
         samples.push(closed_loop.control(&r));
         position.push(p);
         if k < steps {

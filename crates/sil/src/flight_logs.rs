@@ -5,7 +5,7 @@
 //! `plant_truth` from plant-sim), all in `double` except the saturation flags, so the samples
 //! are the same numbers the CSV logs carry.
 
-use crate::record::Sample;
+use crate::record::{PositionSample, Sample};
 use anyhow::{Context, bail};
 use dobc::{Reference, State, Vec4};
 use std::collections::HashMap;
@@ -151,24 +151,76 @@ pub fn samples_from_ulogs(
     Ok(samples)
 }
 
+/// The position loop's samples from a flight ULog: the rows of `dobc_position` (one per
+/// control step where the position loop set φd, θd; none when the scenario flies attitude
+/// references), timed by the autopilot's clock. Waypoint indices −1 and a NaN cross-track
+/// distance read back as `None`.
+pub fn position_from_ulog(flight: &ULog) -> anyhow::Result<Vec<PositionSample>> {
+    let Some(t) = flight.topic("dobc_position") else {
+        return Ok(Vec::new());
+    };
+    let two = |name: &str| -> anyhow::Result<[usize; 2]> {
+        let (a, b) = (format!("{name}[0]"), format!("{name}[1]"));
+        columns(t, [a.as_str(), b.as_str()])
+    };
+    let (pos, vel) = (two("pos_ne")?, two("vel_ne")?);
+    let (rp, rv, ra) = (two("pos_ne_ref")?, two("vel_ne_ref")?, two("acc_ne_ref")?);
+    let [ts, target, reached, complete, cross, tilt] = columns(
+        t,
+        [
+            "timestamp",
+            "waypoint_target",
+            "waypoint_reached",
+            "mission_complete",
+            "cross_track",
+            "tilt_limited",
+        ],
+    )?;
+    let index = |v: f64| usize::try_from(v as i64).ok();
+    let pair = |r: &[f64], c: [usize; 2]| [r[c[0]], r[c[1]]];
+    Ok(t.rows
+        .iter()
+        .map(|r| PositionSample {
+            t_s: r[ts] / 1e6,
+            pos_ne_m: pair(r, pos),
+            vel_ne_m_s: pair(r, vel),
+            reference: fcs::position::HorizontalReference {
+                pos_ne_m: pair(r, rp),
+                vel_ne_m_s: pair(r, rv),
+                acc_ne_m_s2: pair(r, ra),
+                ..Default::default()
+            },
+            target: index(r[target]),
+            reached: index(r[reached]),
+            complete: r[complete] != 0.0,
+            cross_track_m: Some(r[cross]).filter(|c| !c.is_nan()),
+            tilt_limited: r[tilt] != 0.0,
+        })
+        .collect())
+}
+
 /// Reads and parses the ULog file at `path`.
 pub fn read_ulog(path: &Path) -> anyhow::Result<ULog> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     ulog::read(&bytes).with_context(|| format!("parsing {}", path.display()))
 }
 
-/// [`samples_from_ulogs`] of the files `flight_path` and `truth_path`.
+/// [`samples_from_ulogs`] of the files `flight_path` and `truth_path`, with the flight's
+/// [`position_from_ulog`].
 pub fn join_ulogs(
     flight_path: &Path,
     truth_path: &Path,
     by_state_time: bool,
-) -> anyhow::Result<Vec<Sample>> {
+) -> anyhow::Result<(Vec<Sample>, Vec<PositionSample>)> {
     let (flight, truth) = (read_ulog(flight_path)?, read_ulog(truth_path)?);
-    samples_from_ulogs(&flight, &truth, by_state_time).with_context(|| {
+    let samples = samples_from_ulogs(&flight, &truth, by_state_time).with_context(|| {
         format!(
             "joining {} and {}",
             flight_path.display(),
             truth_path.display()
         )
-    })
+    })?;
+    let position = position_from_ulog(&flight)
+        .with_context(|| format!("reading the position loop from {}", flight_path.display()))?;
+    Ok((samples, position))
 }

@@ -53,38 +53,9 @@ impl Sample {
     }
 }
 
-/// What the outer position loop saw and did at one sample (only in runs whose scenario flies
-/// the position loop: `reference.x_m`/`y_m` or `[[waypoint]]`s).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct PositionSample {
-    /// Sample time t_k [s].
-    pub t_s: f64,
-    /// True horizontal position (north, east) [m].
-    pub pos_ne_m: [f64; 2],
-    /// True horizontal velocity (north, east) [m/s].
-    pub vel_ne_m_s: [f64; 2],
-    /// The horizontal reference the loop followed.
-    pub reference: fcs::position::HorizontalReference,
-    /// Waypoints: the one being flown to or held at.
-    pub target: Option<usize>,
-    /// Waypoints: the one reached at this sample.
-    pub reached: Option<usize>,
-    /// Waypoints: every one reached and held.
-    pub complete: bool,
-    /// Waypoints, while a leg is flown (target not yet reached): distance of the vehicle from
-    /// the leg's straight line [m].
-    pub cross_track_m: Option<f64>,
-    /// The position loop projected its acceleration onto the tilt limit.
-    pub tilt_limited: bool,
-}
-
-impl PositionSample {
-    /// Horizontal distance from the reference, |p − p_r| [m].
-    pub fn horizontal_error_m(&self) -> f64 {
-        (self.pos_ne_m[0] - self.reference.pos_ne_m[0])
-            .hypot(self.pos_ne_m[1] - self.reference.pos_ne_m[1])
-    }
-}
+/// What the outer position loop saw and did at one sample (defined with the front end that
+/// produces it, shared with the autopilot).
+pub use scenario::PositionSample;
 
 /// One run of one controller on one scenario.
 #[derive(Debug, Clone, PartialEq)]

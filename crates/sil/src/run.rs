@@ -330,8 +330,10 @@ pub fn fly(
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let (flight_path, truth_path) = (dir.join(FLIGHT_FILE), dir.join(TRUTH_FILE));
     let (flight_ulog, truth_ulog) = (dir.join(FLIGHT_ULOG_FILE), dir.join(TRUTH_ULOG_FILE));
-    // The report reads the ULogs unless only CSV is asked for; `none` deletes them after.
-    let use_ulog = options.logs != LogChoice::Csv;
+    // The report reads the ULogs unless only CSV is asked for; `none` deletes them after. The
+    // position loop's samples are in the flight ULog only: a scenario flying positions always
+    // writes the ULogs (deleted after unless kept).
+    let use_ulog = options.logs != LogChoice::Csv || scenario.horizontal.uses_position_loop();
     let mut plant_log_args: Vec<std::ffi::OsString> = Vec::new();
     let mut autopilot_log_args: Vec<std::ffi::OsString> = Vec::new();
     if options.logs.csv() {
@@ -484,10 +486,13 @@ pub fn fly(
     }
     let plant_summary = read_json(&plant_json)?;
     let autopilot_summary = read_json(&autopilot_json)?;
-    let samples = if use_ulog {
+    let (samples, position) = if use_ulog {
         join_ulogs(&flight_ulog, &truth_ulog, options.realtime)?
     } else {
-        join_logs(&flight_path, &truth_path, options.realtime)?
+        (
+            join_logs(&flight_path, &truth_path, options.realtime)?,
+            Vec::new(),
+        )
     };
     if !options.logs.ulog() {
         for p in [&flight_ulog, &truth_ulog] {
@@ -502,6 +507,15 @@ pub fn fly(
         scenario.steps + 1,
         scenario.steps
     );
+    anyhow::ensure!(
+        !scenario.horizontal.uses_position_loop()
+            || position.len() == samples.len()
+            || options.realtime,
+        "{} flight: {} position-loop rows in the flight log, expected one per step ({})",
+        law.name(),
+        position.len(),
+        samples.len()
+    );
     let wall_s = plant_summary
         .get("wall_s")
         .and_then(serde_json::Value::as_f64)
@@ -511,7 +525,7 @@ pub fn fly(
             law,
             samples,
             wall_s,
-            position: Vec::new(),
+            position,
         },
         plant_summary,
         autopilot_summary,
@@ -667,14 +681,6 @@ pub fn run_and_report(
 /// Entry point of `sil run`.
 pub fn main(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let scenario = Scenario::load(&args.scenario).context("refused scenario")?;
-    // The autopilot's trajectory pilot flies attitude references only; flying the position
-    // loop through the two processes (and logging its columns) is not built yet.
-    anyhow::ensure!(
-        !scenario.horizontal.uses_position_loop(),
-        "{}: horizontal position references and waypoints fly in `sil batch` only; \
-         `sil run` (autopilot + plant-sim) does not fly the position loop yet",
-        scenario.origin
-    );
     check_speed(args.speed)?;
     if let Some(cpu) = args.cpu {
         let n = rt::process::available_cpus();

@@ -47,6 +47,12 @@ fn a_thousand_closed_loop_steps_allocate_nothing() {
     }
 }
 
+/// NED position and velocity of a rigid-body state.
+fn ned(s: &dobc::kinematics::RigidState) -> ([f64; 3], [f64; 3]) {
+    let (p, v) = (s.position_ned_m, s.velocity_ned_m_s);
+    ([p.x, p.y, p.z], [v.x, v.y, v.z])
+}
+
 /// The same with the position loop in front (waypoint follower, position loop, rigid body):
 /// 2000 steps across a leg and the fault onset of the square mission allocate nothing.
 #[test]
@@ -55,19 +61,20 @@ fn position_loop_steps_allocate_nothing() {
         .join("../../scenarios/square-mission.toml");
     let scenario = Scenario::load(&path).expect("square-mission.toml loads");
     let mut cl = ClosedLoop::for_scenario(&scenario, Law::Dobc);
-    let mut front =
-        sil::closed_loop::PositionFrontEnd::for_scenario(&scenario).expect("flies positions");
+    let mut front = scenario::PositionFrontEnd::for_scenario(&scenario).expect("flies positions");
     let mut log = Vec::with_capacity(2000);
     for _ in 0..19_000 {
         let truth = cl.plant().truth();
-        let (r, _) = front.reference(cl.time_s(), &truth.state);
+        let (p, v) = ned(&truth.state);
+        let (r, _) = front.reference(cl.time_s(), p, v);
         cl.control(&r);
         cl.advance();
     }
     let n = allocations_in(|| {
         for _ in 0..2000 {
             let truth = cl.plant().truth();
-            let (r, p) = front.reference(cl.time_s(), &truth.state);
+            let (p, v) = ned(&truth.state);
+            let (r, p) = front.reference(cl.time_s(), p, v);
             log.push((cl.control(&r), p));
             cl.advance();
         }

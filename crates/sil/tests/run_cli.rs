@@ -74,20 +74,45 @@ fn sil_run_without_the_binaries_says_where_it_looked() {
 }
 
 #[test]
-fn sil_run_refuses_a_position_scenario_and_points_to_sil_batch() {
+fn sil_run_flies_a_position_scenario_and_reports_its_position_figures_from_the_ulog() {
+    // hover-position, shortened to 17 s (its last fault starts at 16 s): what is checked is the
+    // CLI path (no refusal, the position rows logged, the figures in metrics.json); the
+    // agreement with batch is `run_matches_batch_position.rs`. `--logs csv`: the report still
+    // reads the position loop from the flight ULog, then deletes it.
     let dir = tempfile::tempdir().unwrap();
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../scenarios/square-mission.toml");
+    let original = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/hover-position.toml");
+    let toml = std::fs::read_to_string(original).unwrap();
+    assert!(toml.contains("duration_s = 25.0"));
+    std::fs::write(
+        dir.path().join("short.toml"),
+        toml.replace("duration_s = 25.0", "duration_s = 17.0"),
+    )
+    .unwrap();
     let o = sil(
-        &["run", &path.display().to_string(), "--out", "r"],
+        &["run", "short.toml", "--out", "r", "--logs", "csv"],
         dir.path(),
         None,
     );
     let stderr = text(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "stderr:\n{stderr}");
     assert!(
-        stderr.contains("square-mission.toml") && stderr.contains("`sil batch` only"),
-        "{stderr}"
+        matches!(o.status.code(), Some(0 | 2)),
+        "stdout:\n{}\nstderr:\n{stderr}",
+        text(&o.stdout)
     );
-    assert!(!dir.path().join("r").exists(), "nothing was flown");
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("r/metrics.json")).unwrap())
+            .unwrap();
+    for law in ["dobc", "backstepping"] {
+        let e = &metrics["runs"][law]["position"]["pre_fault"]["horizontal_error_m"]["max_abs"];
+        // Holding the origin from rest at the origin, before the faults: well under a
+        // millimetre (the position error of a fault-free hover is ~0; docs/position.md).
+        assert!(e.as_f64().is_some_and(|e| e < 1e-3), "{law}: {e}");
+        let d = dir.path().join("r").join(law);
+        assert!(d.join("flight.csv").is_file(), "{law}/flight.csv");
+        assert!(
+            !d.join("flight.ulg").exists(),
+            "{law}/flight.ulg kept with --logs csv"
+        );
+    }
 }

@@ -64,7 +64,9 @@ pub const VEHICLE_ATTITUDE_SETPOINT: Format = Format {
 };
 
 /// PX4 `vehicle_local_position_setpoint`: the altitude reference (z = −h_ref, NED) and the
-/// yaw reference; x, y and their rates are not controlled (NaN, as PX4 writes them).
+/// yaw reference; x, y, their rates and horizontal accelerations are the position loop's
+/// horizontal reference when it flies (a scenario flying positions, in AUTO.MISSION), else NaN
+/// (not controlled, as PX4 writes them).
 pub const VEHICLE_LOCAL_POSITION_SETPOINT: Format = Format {
     name: "vehicle_local_position_setpoint",
     fields: &[
@@ -186,6 +188,29 @@ pub const DOBC_CONTROL: Format = Format {
     ],
 };
 
+/// ftquad `dobc_position`: the outer position loop at each control step where it set φd, θd
+/// (no rows otherwise): the NED north/east position and velocity it was given (the state
+/// received), the horizontal reference it followed (position, velocity, acceleration), the
+/// waypoint being flown to and the one reached at this step (−1: none, or no waypoints), the
+/// mission complete flag, the distance from the current leg's line while a leg is flown (NaN
+/// otherwise), and whether the tilt limit projected the acceleration.
+pub const DOBC_POSITION: Format = Format {
+    name: "dobc_position",
+    fields: &[
+        TS,
+        a("pos_ne", Type::F64, 2, "m"),
+        a("vel_ne", Type::F64, 2, "m/s"),
+        a("pos_ne_ref", Type::F64, 2, "m"),
+        a("vel_ne_ref", Type::F64, 2, "m/s"),
+        a("acc_ne_ref", Type::F64, 2, "m/s^2"),
+        s("waypoint_target", Type::I32, ""),
+        s("waypoint_reached", Type::I32, ""),
+        s("mission_complete", Type::Bool, ""),
+        s("cross_track", Type::F64, "m"),
+        s("tilt_limited", Type::Bool, ""),
+    ],
+};
+
 /// ftquad `plant_truth` (plant-sim's `truth.ulg`): the true ΔF per motor for the command at
 /// t_k (applied − commanded), the true state in the paper's coordinates, the force applied.
 pub const PLANT_TRUTH: Format = Format {
@@ -228,6 +253,7 @@ pub const FLIGHT_TOPICS: &[Format] = &[
     SENSOR_COMBINED,
     VEHICLE_STATUS,
     FAILURE_DETECTOR_STATUS,
+    DOBC_POSITION,
 ];
 
 /// The topics of plant-sim's `truth.ulg`, in subscription order.
