@@ -87,8 +87,11 @@ pub struct FlightComputer {
     dt_s: f64,
     output: OutputMapping,
     trajectory: Trajectory,
-    /// The position loop's front end when the scenario flies positions.
-    position_front: Option<PositionFrontEnd>,
+    /// The position loop's front end when the scenario flies positions, and its state at
+    /// rest (each entry into AUTO.MISSION starts the mission from there).
+    position_front: Option<(PositionFrontEnd, PositionFrontEnd)>,
+    /// AUTO.MISSION was flying at the last step.
+    in_mission: bool,
     start: Start,
     params: ParamStore,
     fc: Option<FlightControl>,
@@ -291,7 +294,8 @@ impl FlightComputer {
             dt_s: 1.0 / rate_hz,
             output: scenario.output,
             trajectory: scenario.reference.clone(),
-            position_front: PositionFrontEnd::for_scenario(scenario),
+            position_front: PositionFrontEnd::for_scenario(scenario).map(|f| (f.clone(), f)),
+            in_mission: false,
             start,
             params,
             fc: None,
@@ -608,8 +612,14 @@ impl FlightComputer {
         // A scenario flying positions: in AUTO.MISSION the position loop sets φd, θd from the
         // NED state received (its filter advances only while it flies).
         let mission_time_s = fc.mission_time_s(t_s);
+        let entering = mission_time_s.is_some() && !self.in_mission;
+        self.in_mission = mission_time_s.is_some();
         let (mission_reference, position) = match (&mut self.position_front, mission_time_s) {
-            (Some(front), Some(tm)) => {
+            (Some((front, at_rest)), Some(tm)) => {
+                if entering {
+                    // A new mission: waypoints from the first, filter at rest (once per entry).
+                    front.clone_from(at_rest);
+                }
                 let (p, v) = (state.position_ned_m, state.velocity_ned_m_s);
                 let (r, sample) = front.reference(tm, [p.x, p.y, p.z], [v.x, v.y, v.z]);
                 (Some(r), Some(sample))

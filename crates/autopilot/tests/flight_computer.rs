@@ -416,3 +416,49 @@ fn attitude_and_climb_rate_streams_are_both_kept_alive() {
         s.velocity_ned_m_s[2]
     );
 }
+
+/// A scenario flying positions, armed in AUTO.MISSION as `sil run` starts it, without ground
+/// stations: the position loop sets φd, θd from the received state and is logged per step.
+fn fly_mission(name: &str, seconds: f64) -> Vec<autopilot::flight_computer::ControlStep> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios")
+        .join(format!("{name}.toml"));
+    let scenario = Scenario::load(&path).unwrap();
+    let (params, _) = initial_params(&scenario, Law::Dobc);
+    let mut fc = FlightComputer::new(&scenario, scenario.rate_hz, params, Start::Mission, None);
+    let mut plant = scenario.build_plant();
+    let n = (seconds / scenario.dt_s).round() as u64;
+    (0..=n)
+        .map(|k| {
+            let s = fc.step(k as f64 * scenario.dt_s, &plant.truth().state);
+            plant.step(scenario.dt_s, &s.status.force_n);
+            s
+        })
+        .collect()
+}
+
+#[test]
+fn a_waypoint_scenario_flies_the_position_loop_in_auto_mission() {
+    // The square mission's first leg: 20 m north at 5 m/s, waypoint 1 reached at 7.646 s and
+    // held for 1 s (`sil batch scenarios/square-mission.toml`, metrics.json).
+    let steps = fly_mission("square-mission", 8.0);
+    assert!(steps.iter().all(|s| s.armed && s.position.is_some()));
+    let last = steps.last().unwrap().position.unwrap();
+    // The vehicle went where the loop sent it: at the first waypoint, holding.
+    assert!(
+        (last.pos_ne_m[0] - 20.0).abs() < 0.05 && last.pos_ne_m[1].abs() < 0.05,
+        "{:?}",
+        last.pos_ne_m
+    );
+    let reached: Vec<_> = steps.iter().filter_map(|s| s.position?.reached).collect();
+    assert_eq!(reached, [0], "waypoint 1 reached once");
+    // Flying north means pitching nose down (θd < 0) during the acceleration.
+    let min_pitch = steps.iter().map(|s| s.reference.pos[1]).fold(0.0, f64::min);
+    assert!(min_pitch < -0.05, "θd min {min_pitch} rad");
+}
+
+#[test]
+fn an_attitude_scenario_logs_no_position_loop() {
+    let steps = fly_mission("paper", 0.1);
+    assert!(steps.iter().all(|s| s.position.is_none()));
+}
