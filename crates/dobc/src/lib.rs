@@ -27,6 +27,7 @@ pub mod bounds;
 mod control;
 pub mod kinematics;
 mod model;
+pub mod recovery;
 mod observer;
 pub mod trig;
 mod vehicle;
