@@ -27,8 +27,8 @@ pub mod bounds;
 mod control;
 pub mod kinematics;
 mod model;
-pub mod recovery;
 mod observer;
+pub mod recovery;
 pub mod trig;
 mod vehicle;
 

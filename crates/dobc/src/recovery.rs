@@ -70,8 +70,13 @@ impl fmt::Display for RecoveryError {
         match self {
             Self::Motor(m) => write!(f, "lost motor index {m} is not 0..=3"),
             Self::Share(r) => write!(f, "opposite-rotor share {r} must be in [0, 1]"),
-            Self::SingularRotors => write!(f, "the three remaining rotors give a singular allocation"),
-            Self::NoSpin => write!(f, "no yaw drag or no yaw torque: the spin rate is unbounded or zero"),
+            Self::SingularRotors => {
+                write!(f, "the three remaining rotors give a singular allocation")
+            }
+            Self::NoSpin => write!(
+                f,
+                "no yaw drag or no yaw torque: the spin rate is unbounded or zero"
+            ),
             Self::NoGyroscopicTorque => write!(
                 f,
                 "isotropic inertia and no tilt damping: only share 0 balances roll and pitch"
@@ -280,8 +285,8 @@ pub struct RecoveryTarget {
 pub struct RecoveryOutput {
     /// Rotor forces, limited to [0, F_max], the lost one 0 \[N\].
     pub force_n: Vec4,
-    /// True when a force had to be limited.
-    pub saturated: bool,
+    /// Per motor: the demand was outside [0, F_max] and was limited.
+    pub saturated: [bool; 4],
     /// Desired primary-axis direction in NED (unit).
     pub axis_desired_ned: Vector3<f64>,
     /// Angle between the primary axis and its desired direction \[rad\].
@@ -382,7 +387,7 @@ impl Recovery {
         if !finite {
             return RecoveryOutput {
                 force_n: self.equilibrium.force_n,
-                saturated: false,
+                saturated: [false; 4],
                 axis_desired_ned: -Vector3::z(),
                 axis_error_rad: f64::NAN,
             };
@@ -430,14 +435,14 @@ impl Recovery {
             + self.drag.torque_n_m(&w);
         let demand = self.allocate(f_sum, tau.x, tau.y);
         let mut force_n = demand;
-        let mut saturated = false;
+        let mut saturated = [false; 4];
         for (i, f) in force_n.iter_mut().enumerate() {
             if i == self.roles.lost {
                 *f = 0.0;
                 continue;
             }
             let lim = f.clamp(0.0, v.force_max_n);
-            saturated |= lim != *f;
+            saturated[i] = lim != *f;
             *f = lim;
         }
         let n_world = s.attitude.transform_vector(&n_bar);
@@ -483,7 +488,10 @@ mod tests {
             let i = Vector3::new(0.025, 0.025, 0.030);
             let w = e.omega_frd_rad_s;
             let resid = tau - w.cross(&i.component_mul(&w)) - d.torque_n_m(&w);
-            assert!(resid.norm() < 1e-9, "share {share}: residual torque {resid}");
+            assert!(
+                resid.norm() < 1e-9,
+                "share {share}: residual torque {resid}"
+            );
             assert!((sum * (-e.axis_frd.z) - 9.81).abs() < 1e-9);
             assert_eq!(e.force_n[0], 0.0);
             // ω̄ ∥ n̄.
@@ -511,7 +519,10 @@ mod tests {
         let k = 0.016;
         let tz = k * (f2 - e.force_n[2] - e.force_n[3]);
         assert!((tz - (1e-3 * w.z + 2e-4 * w.z.abs() * w.z)).abs() < 1e-12);
-        assert!(w.z < 0.0, "rotor 1 (CCW) lost: the CW pair spins the body to negative yaw");
+        assert!(
+            w.z < 0.0,
+            "rotor 1 (CCW) lost: the CW pair spins the body to negative yaw"
+        );
     }
 
     #[test]
@@ -563,8 +574,13 @@ mod tests {
                 position_ned_m: Vector3::new(0.0, 0.0, -5.0),
             },
         );
-        assert!((out.force_n - e.force_n).norm() < 1e-9, "{} vs {}", out.force_n, e.force_n);
-        assert!(!out.saturated);
+        assert!(
+            (out.force_n - e.force_n).norm() < 1e-9,
+            "{} vs {}",
+            out.force_n,
+            e.force_n
+        );
+        assert_eq!(out.saturated, [false; 4]);
         assert!(out.axis_error_rad < 1e-7);
     }
 }

@@ -276,6 +276,9 @@ pub struct Scenario {
     pub output: OutputMapping,
     /// Pass criteria (`[[criteria]]`).
     pub criteria: Vec<Criterion>,
+    /// Complete-loss recovery (`[recovery]`): when the fault detector isolates a rotor that has
+    /// lost (nearly) all its thrust, fly the relaxed hover on the other three. `None`: never.
+    pub recovery: Option<dobc::recovery::RecoveryGains>,
 }
 
 impl Scenario {

@@ -22,6 +22,7 @@ pub(crate) struct RawScenario {
     pub fault: Option<Vec<RawFault>>,
     pub noise: Option<RawNoise>,
     pub criteria: Option<Vec<RawCriterion>>,
+    pub recovery: Option<RawRecovery>,
 }
 
 #[derive(Debug, Clone, Copy, Deserialize)]
@@ -274,4 +275,22 @@ pub(crate) struct RawCriterion {
     pub metric: String,
     pub min: Option<f64>,
     pub max: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum RawRecoveryMethod {
+    RelaxedHover,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawRecovery {
+    pub method: RawRecoveryMethod,
+    pub opposite_share: Option<f64>,
+    pub position_omega_rad_s: Option<f64>,
+    pub altitude_omega_rad_s: Option<f64>,
+    pub axis_rate_1_s: Option<f64>,
+    pub rate_bandwidth_1_s: Option<f64>,
+    pub tilt_max_rad: Option<f64>,
 }

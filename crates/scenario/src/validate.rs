@@ -206,6 +206,7 @@ fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
     let faults = faults(ctx, raw.fault.unwrap_or_default(), duration_s)?;
     let (noise, seed) = noise(ctx, raw.noise)?;
     let criteria = criteria(ctx, raw.criteria.unwrap_or_default())?;
+    let recovery = recovery(ctx, raw.recovery, &vehicle, &plant)?;
 
     Ok(Scenario {
         name,
@@ -229,7 +230,60 @@ fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
         seed,
         output,
         criteria,
+        recovery,
     })
+}
+
+/// `[recovery]`: rigid body only; gains finite and positive, the share in [0, 1], and a relaxed
+/// hover must exist for every motor lost on this vehicle in this plant's rotational damping.
+fn recovery(
+    ctx: &Ctx<'_>,
+    raw: Option<RawRecovery>,
+    vehicle: &Vehicle,
+    plant: &PlantKind,
+) -> Result<Option<dobc::recovery::RecoveryGains>> {
+    use dobc::recovery::{Recovery, RecoveryError, RecoveryGains, YawDrag};
+    let Some(raw) = raw else { return Ok(None) };
+    let RawRecoveryMethod::RelaxedHover = raw.method;
+    let PlantKind::RigidBody(o) = plant else {
+        return Err(ctx.err(
+            "recovery",
+            Problem::Invalid,
+            "needs `plant.model = \"rigid_body\"` (the paper's model has no yaw drag to spin against)",
+        ));
+    };
+    let d = RecoveryGains::default();
+    let gains = RecoveryGains {
+        opposite_share: raw.opposite_share.unwrap_or(d.opposite_share),
+        position_omega_rad_s: raw.position_omega_rad_s.unwrap_or(d.position_omega_rad_s),
+        altitude_omega_rad_s: raw.altitude_omega_rad_s.unwrap_or(d.altitude_omega_rad_s),
+        axis_rate_1_s: raw.axis_rate_1_s.unwrap_or(d.axis_rate_1_s),
+        rate_bandwidth_1_s: raw.rate_bandwidth_1_s.unwrap_or(d.rate_bandwidth_1_s),
+        tilt_max_rad: raw.tilt_max_rad.unwrap_or(d.tilt_max_rad),
+    };
+    let drag = YawDrag {
+        linear_n_m_s_rad: o.angular_damping_n_m_s_rad.into(),
+        quadratic_n_m_s2_rad2: o.angular_drag_n_m_s2_rad2.into(),
+    };
+    for motor in 0..4 {
+        if let Err(e) = Recovery::new(*vehicle, drag, motor, gains) {
+            let key = match e {
+                RecoveryError::Share(_) => "recovery.opposite_share".to_owned(),
+                RecoveryError::Gain(name) => format!("recovery.{name}"),
+                _ => "recovery".to_owned(),
+            };
+            let problem = match e {
+                RecoveryError::Share(_) | RecoveryError::Gain(_) => Problem::OutOfRange,
+                _ => Problem::Invalid,
+            };
+            return Err(ctx.err(
+                &key,
+                problem,
+                format!("no relaxed hover with motor {} lost: {e}", motor + 1),
+            ));
+        }
+    }
+    Ok(Some(gains))
 }
 
 fn vehicle(ctx: &Ctx<'_>, raw: Option<RawVehicle>) -> Result<Vehicle> {

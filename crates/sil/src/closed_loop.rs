@@ -19,7 +19,9 @@
 
 use crate::record::{PositionSample, RunRecord, Sample};
 use dobc::kinematics::paper_state;
+use dobc::recovery::{Recovery, RecoveryGains, RecoveryTarget, YawDrag};
 use dobc::{Dobc, Gains, Law, Model, Reference, State};
+use fcs::detector::{DetectorParams, FaultDetector};
 use fcs::position::{HorizontalState, Jet, OtherAxes, PositionLoop};
 use fcs::waypoints::WaypointFollower;
 use plant::Plant;
@@ -41,6 +43,8 @@ pub struct ClosedLoop {
     /// The true and the observed state at the current sample.
     true_state: State,
     seen_state: State,
+    /// Complete-loss recovery, when the scenario asks for it.
+    recovery: Option<RecoveryHook>,
 }
 
 impl std::fmt::Debug for ClosedLoop {
@@ -75,20 +79,76 @@ impl ClosedLoop {
             k: 0,
             true_state,
             seen_state,
+            recovery: None,
+        }
+    }
+
+    /// Arms complete-loss recovery: the fault detector watches the observer's estimate, and
+    /// once it isolates a motor whose estimated loss is at least [`RECOVERY_LOSS_FRACTION`] of
+    /// its command, the relaxed-hover controller ([`dobc::recovery::Recovery`]) flies on the
+    /// other three rotors. `drag` is the rotational damping it assumes.
+    pub fn with_recovery(
+        mut self,
+        vehicle: dobc::Vehicle,
+        drag: YawDrag,
+        gains: RecoveryGains,
+    ) -> Self {
+        let detector_params =
+            DetectorParams::from_params(&fcs::params::ParamStore::new(), vehicle.hover_force_n());
+        self.recovery = Some(RecoveryHook {
+            vehicle,
+            drag,
+            gains,
+            detector: FaultDetector::new(),
+            detector_params,
+            detected_s: None,
+            total_since: None,
+            switch: None,
+            target_ne_m: None,
+            force_n: None,
+        });
+        self
+    }
+
+    /// The recovery's timeline so far (`None` without [`ClosedLoop::with_recovery`]).
+    pub fn recovery_status(&self) -> Option<RecoveryStatus> {
+        self.recovery.as_ref().map(|h| RecoveryStatus {
+            detected_s: h.detected_s,
+            switched_s: h.switch.as_ref().map(|(t, _)| *t),
+            lost_motor: h.switch.as_ref().map(|(_, r)| r.roles().lost),
+        })
+    }
+
+    /// Horizontal position (north, east) [m] the recovery holds; without one it holds where
+    /// the vehicle was at the switch.
+    pub fn set_recovery_target_ne(&mut self, ne_m: [f64; 2]) {
+        if let Some(h) = &mut self.recovery {
+            h.target_ne_m = Some(ne_m);
         }
     }
 
     /// The loop for `scenario` flown by `law`: the scenario's plant, noise and seed, model,
     /// gains and period.
     pub fn for_scenario(scenario: &Scenario, law: Law) -> Self {
-        Self::new(
+        let cl = Self::new(
             scenario.build_plant(),
             Sensors::new(scenario.noise, scenario.seed),
             scenario.model,
             scenario.gains,
             law,
             scenario.dt_s,
-        )
+        );
+        match (scenario.recovery, &scenario.plant) {
+            (Some(gains), scenario::PlantKind::RigidBody(o)) => cl.with_recovery(
+                scenario.vehicle,
+                YawDrag {
+                    linear_n_m_s_rad: o.angular_damping_n_m_s_rad.into(),
+                    quadratic_n_m_s2_rad2: o.angular_drag_n_m_s2_rad2.into(),
+                },
+                gains,
+            ),
+            _ => cl,
+        }
     }
 
     /// The current sample time t_k = k dt [s].
@@ -101,16 +161,25 @@ impl ClosedLoop {
     pub fn control(&mut self, reference: &Reference) -> Sample {
         let t_s = self.time_s();
         let status = self.controller.step(&self.seen_state, reference);
+        let mut force_n = status.force_n;
+        let mut saturated = status.saturated;
+        if let Some(hook) = &mut self.recovery {
+            let truth = self.plant.truth();
+            if let Some(out) = hook.step(t_s, &status, reference.pos[3], &truth.state) {
+                force_n = out.force_n;
+                saturated = out.saturated;
+            }
+        }
         Sample {
             t_s,
             state: self.seen_state,
             true_state: self.true_state,
             reference: *reference,
             df_hat_n: status.df_hat,
-            df_true_n: self.plant.faults().delta_f(t_s, &status.force_n),
-            force_n: status.force_n,
+            df_true_n: self.plant.faults().delta_f(t_s, &force_n),
+            force_n,
             force_demand_n: status.force_demand_n,
-            saturated: status.saturated,
+            saturated,
             s1: status.s1,
             s2: status.s2,
         }
@@ -119,7 +188,11 @@ impl ClosedLoop {
     /// Integrates the plant over [t_k, t_k + dt] with the last commanded (limited) force held,
     /// and samples the new truth.
     pub fn advance(&mut self) {
-        let force_n = self.controller.last().force_n;
+        let force_n = self
+            .recovery
+            .as_ref()
+            .and_then(|h| h.force_n)
+            .unwrap_or(self.controller.last().force_n);
         self.plant.step(self.dt_s, &force_n);
         self.k += 1;
         (self.true_state, self.seen_state) = observe(self.plant.as_ref(), &mut self.sensors);
@@ -133,6 +206,102 @@ impl ClosedLoop {
     /// The controller.
     pub fn controller(&self) -> &Dobc {
         &self.controller
+    }
+}
+
+/// The fraction of its command a flagged motor's estimated loss must reach before the recovery
+/// takes over: a loss this large leaves no yaw-balanced hover on a quad.
+pub const RECOVERY_LOSS_FRACTION: f64 = 0.9;
+
+/// How long the observer's estimate alone must say "total loss" on one motor (and not on the
+/// others) before the recovery takes over [s].
+pub const RECOVERY_PERSIST_S: f64 = 0.02;
+
+/// When the recovery noticed and took over.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecoveryStatus {
+    /// First time the detector flagged a motor [s].
+    pub detected_s: Option<f64>,
+    /// Time the relaxed-hover controller took over [s].
+    pub switched_s: Option<f64>,
+    /// The motor it flies without (0-based).
+    pub lost_motor: Option<usize>,
+}
+
+/// The detector, the switch and the recovery controller beside the law.
+#[derive(Debug)]
+struct RecoveryHook {
+    vehicle: dobc::Vehicle,
+    drag: YawDrag,
+    gains: RecoveryGains,
+    detector: FaultDetector,
+    detector_params: DetectorParams,
+    detected_s: Option<f64>,
+    /// The motor whose estimate says "total loss" and since when.
+    total_since: Option<(usize, f64)>,
+    switch: Option<(f64, Recovery)>,
+    target_ne_m: Option<[f64; 2]>,
+    /// The forces to hold over the next step once switched.
+    force_n: Option<dobc::Vec4>,
+}
+
+impl RecoveryHook {
+    /// Updates the detector with the law's step; once switched, the recovery's output.
+    /// The recovery controller reads the plant's truth (the scenario's state noise is not
+    /// applied to it: no quaternion noise model exists yet).
+    fn step(
+        &mut self,
+        t_s: f64,
+        status: &dobc::StepStatus,
+        h_ref_m: f64,
+        truth: &dobc::kinematics::RigidState,
+    ) -> Option<dobc::recovery::RecoveryOutput> {
+        if self.switch.is_none() {
+            self.detector
+                .update(t_s, &status.df_hat, &status.force_n, &self.detector_params);
+            let flagged = self.detector.flagged();
+            if self.detected_s.is_none() && flagged.iter().any(|f| *f) {
+                self.detected_s = Some(t_s);
+            }
+            // The estimate's own path: motor i's estimated loss −ΔF̂ᵢ has stayed at or above
+            // RECOVERY_LOSS_FRACTION of its command for RECOVERY_PERSIST_S while every other
+            // motor's stays below a third of its own. Faster than the detector's flag (which
+            // also waits for FD_TRIG_S on a low-passed estimate): a lost rotor's corner drops
+            // with nothing that can lift it until the spin builds up, so every millisecond
+            // before the switch is tilt to recover from (docs/math.md).
+            let df = &status.df_hat;
+            let cmd = &status.force_n;
+            let total = |i: usize| -df[i] >= RECOVERY_LOSS_FRACTION * cmd[i].max(1e-9);
+            let quiet = |i: usize| df[i].abs() < cmd[i].max(1e-9) / 3.0;
+            let candidate = (0..4).find(|&i| total(i) && (0..4).all(|j| j == i || quiet(j)));
+            match (candidate, self.total_since) {
+                (Some(i), Some((j, _))) if i == j => {}
+                (Some(i), _) => self.total_since = Some((i, t_s)),
+                (None, _) => self.total_since = None,
+            }
+            let by_estimate = self
+                .total_since
+                .filter(|(_, since)| t_s - since >= RECOVERY_PERSIST_S - 1e-9)
+                .map(|(i, _)| i);
+            let loss = self.detector.loss_n();
+            let by_flag = (0..4)
+                .find(|&i| flagged[i] && loss[i] >= RECOVERY_LOSS_FRACTION * cmd[i].max(1e-9));
+            let lost = by_estimate.or(by_flag);
+            if let Some(i) = lost
+                && let Ok(r) = Recovery::new(self.vehicle, self.drag, i, self.gains)
+            {
+                let p = truth.position_ned_m;
+                self.target_ne_m.get_or_insert([p.x, p.y]);
+                self.switch = Some((t_s, r));
+            }
+        }
+        let (_, r) = self.switch.as_ref()?;
+        let ne = self.target_ne_m.unwrap_or_default();
+        let mut position_ned_m = truth.position_ned_m;
+        (position_ned_m.x, position_ned_m.y, position_ned_m.z) = (ne[0], ne[1], -h_ref_m);
+        let out = r.step(truth, &RecoveryTarget { position_ned_m });
+        self.force_n = Some(out.force_n);
+        Some(out)
     }
 }
 
@@ -277,6 +446,7 @@ pub fn simulate_position(
     for k in 0..=steps {
         let truth = closed_loop.plant().truth();
         let (r, p) = front.reference(closed_loop.time_s(), &truth.state);
+        closed_loop.set_recovery_target_ne(p.reference.pos_ne_m);
         samples.push(closed_loop.control(&r));
         position.push(p);
         if k < steps {
