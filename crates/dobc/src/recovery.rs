@@ -112,20 +112,16 @@ impl RotorRoles {
             (r.x_m - l.x_m).hypot(r.y_m - l.y_m)
         };
         let mut others = [0usize; 3];
-        let mut k = 0;
-        for i in (0..4).filter(|&i| i != lost) {
+        for (k, i) in (0..4).filter(|&i| i != lost).enumerate() {
             others[k] = i;
-            k += 1;
         }
         let far = (0..3)
             .max_by(|&a, &b| dist(others[a]).total_cmp(&dist(others[b])))
             .unwrap_or(0);
         let opposite = others[far];
         let mut neighbours = [0usize; 2];
-        let mut k = 0;
-        for &i in others.iter().filter(|&&i| i != opposite) {
+        for (k, &i) in others.iter().filter(|&&i| i != opposite).enumerate() {
             neighbours[k] = i;
-            k += 1;
         }
         Ok(Self {
             lost,
