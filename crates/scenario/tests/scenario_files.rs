@@ -39,8 +39,10 @@ fn every_file_in_scenarios_loads_and_is_named_after_its_file() {
             "abrupt-fault",
             "gusty",
             "gusty-loss",
+            "hover",
             "hover-position",
             "lost-rotor",
+            "lost-rotor-recovery",
             "noisy",
             "paper",
             "saturation",
@@ -215,4 +217,21 @@ fn gusty_files_blow_8_m_s_with_gusts_to_12_and_only_gusty_loss_has_a_fault() {
     };
     assert_eq!((e.motor, e.start_s, e.ramp_s), (2, 12.0, 0.0));
     assert_eq!(e.kind, FaultKind::Partial { fraction: 0.2 });
+}
+
+#[test]
+fn recovery_is_refused_on_the_paper_vehicle_and_named() {
+    // The paper vehicle in lost-rotor.toml has no rotational damping: nothing bounds the spin.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios");
+    let text = std::fs::read_to_string(dir.join("lost-rotor.toml")).expect("lost-rotor.toml");
+    let text = format!("{text}\n[recovery]\nmethod = \"relaxed_hover\"\nopposite_share = 0.3\n");
+    let e = Scenario::from_toml_str(&text, "lost-rotor.toml").expect_err("refused");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("`recovery`") && msg.contains("no relaxed hover"),
+        "{msg}"
+    );
+    let ok = load("lost-rotor-recovery");
+    let g = ok.recovery.expect("[recovery] read");
+    assert_eq!(g.opposite_share, 0.3);
 }
