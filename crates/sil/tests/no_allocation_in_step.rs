@@ -82,3 +82,32 @@ fn position_loop_steps_allocate_nothing() {
         "a leg was flown"
     );
 }
+
+/// The recovery path (detector beside the law, the switch, the relaxed-hover step) on the rigid
+/// body: 1000 steps across the switch allocate nothing.
+#[test]
+fn recovery_steps_allocate_nothing() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/lost-rotor-recovery.toml");
+    let scenario = Scenario::load(&path).expect("scenario loads");
+    let mut cl = ClosedLoop::for_scenario(&scenario, Law::Dobc);
+    let mut log = Vec::with_capacity(1000);
+    while cl.time_s() < 9.99 {
+        let r = scenario.reference.eval(cl.time_s());
+        cl.control(&r);
+        cl.advance();
+    }
+    let n = allocations_in(|| {
+        for _ in 0..1000 {
+            let r = scenario.reference.eval(cl.time_s());
+            log.push(cl.control(&r));
+            cl.advance();
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations in 1000 recovery steps");
+    let st = cl.recovery_status().expect("armed");
+    assert!(
+        st.switched_s.is_some(),
+        "the switch happened inside the measured steps"
+    );
+}
