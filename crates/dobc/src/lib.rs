@@ -28,6 +28,7 @@ mod control;
 pub mod kinematics;
 mod model;
 mod observer;
+pub mod recovery;
 pub mod trig;
 mod vehicle;
 
