@@ -18,7 +18,6 @@ mod run_support;
 
 use dobc::Law;
 use scenario::Scenario;
-use serde_json::Value;
 use sil::run::{FlightOptions, run_two_process};
 use sil::{compute_report, run_in_process};
 
@@ -31,33 +30,6 @@ fn tolerance(path: &str) -> f64 {
         5e-8
     } else {
         0.0
-    }
-}
-
-fn compare(a: &Value, b: &Value, path: &str, worst: &mut Vec<(String, f64, f64)>) {
-    match (a, b) {
-        (Value::Object(x), Value::Object(y)) => {
-            for (k, v) in x {
-                if k == "perf" {
-                    continue; // wall-clock figures
-                }
-                let w = y
-                    .get(k)
-                    .unwrap_or_else(|| panic!("batch has no `{path}.{k}`"));
-                compare(v, w, &format!("{path}.{k}"), worst);
-            }
-        }
-        (Value::Array(x), Value::Array(y)) => {
-            assert_eq!(x.len(), y.len(), "{path}");
-            for (i, (v, w)) in x.iter().zip(y).enumerate() {
-                compare(v, w, &format!("{path}.{i}"), worst);
-            }
-        }
-        (Value::Number(x), Value::Number(y)) => {
-            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
-            worst.push((path.to_string(), (x - y).abs(), tolerance(path)));
-        }
-        _ => assert_eq!(a, b, "{path}"),
     }
 }
 
@@ -92,7 +64,13 @@ fn two_process_paper_run_matches_the_in_process_batch_run_to_f32_wire_precision(
     );
 
     let mut worst = Vec::new();
-    compare(&two.json["runs"], &one.json["runs"], "runs", &mut worst);
+    run_support::compare_metrics(
+        &two.json["runs"],
+        &one.json["runs"],
+        "runs",
+        &tolerance,
+        &mut worst,
+    );
     for unit in ["_n", "_deg", "h_m"] {
         let w = worst
             .iter()

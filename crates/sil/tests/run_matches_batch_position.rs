@@ -23,7 +23,6 @@ mod run_support;
 
 use dobc::Law;
 use scenario::Scenario;
-use serde_json::Value;
 use sil::run::{FlightOptions, run_two_process};
 use sil::{compute_report, run_in_process};
 
@@ -47,33 +46,6 @@ fn tolerance(path: &str) -> (&'static str, f64) {
         ("h m", 5e-8)
     } else {
         ("other", 0.0)
-    }
-}
-
-fn compare(a: &Value, b: &Value, path: &str, worst: &mut Vec<(String, f64, f64)>) {
-    match (a, b) {
-        (Value::Object(x), Value::Object(y)) => {
-            for (k, v) in x {
-                if k == "perf" {
-                    continue; // wall-clock figures
-                }
-                let w = y
-                    .get(k)
-                    .unwrap_or_else(|| panic!("batch has no `{path}.{k}`"));
-                compare(v, w, &format!("{path}.{k}"), worst);
-            }
-        }
-        (Value::Array(x), Value::Array(y)) => {
-            assert_eq!(x.len(), y.len(), "{path}");
-            for (i, (v, w)) in x.iter().zip(y).enumerate() {
-                compare(v, w, &format!("{path}.{i}"), worst);
-            }
-        }
-        (Value::Number(x), Value::Number(y)) => {
-            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
-            worst.push((path.to_string(), (x - y).abs(), tolerance(path).1));
-        }
-        _ => assert_eq!(a, b, "{path}"),
     }
 }
 
@@ -177,7 +149,13 @@ fn two_process_square_mission_matches_the_in_process_batch_run_to_f32_wire_preci
     }
 
     let mut worst = Vec::new();
-    compare(runs, &one.json["runs"], "runs", &mut worst);
+    run_support::compare_metrics(
+        runs,
+        &one.json["runs"],
+        "runs",
+        &|p: &str| tolerance(p).1,
+        &mut worst,
+    );
     for cat in [
         "N",
         "deg",

@@ -76,3 +76,40 @@ pub fn assert_times_are_k_dt(times: &[String], dt_us: u64, n: usize, what: &str)
         );
     }
 }
+
+/// Walks two `metrics.json` values side by side (the wall-clock `perf` left out), asserting the
+/// same keys, lengths and non-numbers, and records every pair of numbers as (path, |difference|,
+/// `tolerance(path)`) for the caller to judge.
+pub fn compare_metrics(
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+    path: &str,
+    tolerance: &dyn Fn(&str) -> f64,
+    worst: &mut Vec<(String, f64, f64)>,
+) {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            for (k, v) in x {
+                if k == "perf" {
+                    continue; // wall-clock figures
+                }
+                let w = y
+                    .get(k)
+                    .unwrap_or_else(|| panic!("batch has no `{path}.{k}`"));
+                compare_metrics(v, w, &format!("{path}.{k}"), tolerance, worst);
+            }
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            assert_eq!(x.len(), y.len(), "{path}");
+            for (i, (v, w)) in x.iter().zip(y).enumerate() {
+                compare_metrics(v, w, &format!("{path}.{i}"), tolerance, worst);
+            }
+        }
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            worst.push((path.to_string(), (x - y).abs(), tolerance(path)));
+        }
+        _ => assert_eq!(a, b, "{path}"),
+    }
+}
