@@ -462,3 +462,34 @@ fn an_attitude_scenario_logs_no_position_loop() {
     let steps = fly_mission("paper", 0.1);
     assert!(steps.iter().all(|s| s.position.is_none()));
 }
+
+#[test]
+fn a_parameter_file_edited_by_hand_is_flown_and_said_to_be_edited() {
+    // A user changes one value of params.txt in an editor: the checksum no longer matches, and
+    // the autopilot must still start from the file (every value checked), saying it was edited.
+    let scenario =
+        Scenario::from_toml_str(sil::up::INTERACTIVE_SCENARIO, "interactive.toml").unwrap();
+    let d = tempfile::tempdir().unwrap();
+    let path = d.path().join("params.txt");
+    let written = fcs::params::ParamStore::new().to_text();
+    let a2 = written
+        .lines()
+        .find(|l| l.starts_with("DOBC_A2 "))
+        .unwrap()
+        .to_owned();
+    std::fs::write(&path, written.replacen(&a2, "DOBC_A2 15", 1)).unwrap();
+    let (params, problems) =
+        autopilot::flight_computer::load_params(&scenario, Law::Dobc, Some(&path)).unwrap();
+    assert_eq!(params.get("DOBC_A2"), Some(15.0), "{problems:?}");
+    assert!(
+        problems.iter().any(|p| p.contains("edited by hand")),
+        "{problems:?}"
+    );
+    // Cut inside its last line (a write that did not finish): refused, the autopilot does
+    // not start on half a file.
+    let cut = &written[..written.len() - 5];
+    std::fs::write(&path, cut).unwrap();
+    let e = autopilot::flight_computer::load_params(&scenario, Law::Dobc, Some(&path))
+        .expect_err("a file cut short was loaded");
+    assert!(format!("{e:#}").contains("cut short"), "{e:#}");
+}

@@ -77,7 +77,14 @@ fn sigkill_while_parameters_are_being_written_never_leaves_a_torn_or_invalid_fil
         }
         let text = std::fs::read_to_string(&params).unwrap_or_default();
         if !text.is_empty() {
-            ParamStore::from_text(&text).expect("the file on disk is whole");
+            let (_, report) = ParamStore::from_text(&text).expect("the file on disk is whole");
+            // Whole as the autopilot wrote it: its checksum matches (a torn file would read
+            // as one edited by hand).
+            assert!(
+                report.problems.is_empty(),
+                "round {round}: {:?}",
+                report.problems
+            );
         }
         // Write as fast as the link takes them, and kill it at a random moment.
         let kill_after = Duration::from_micros(rng.random_range(0..40_000));

@@ -16,6 +16,7 @@
 
 mod error;
 mod overrides;
+mod params;
 mod position_front;
 mod raw;
 mod trajectory;
@@ -23,6 +24,7 @@ mod validate;
 
 pub use error::{Location, Problem, ScenarioError};
 pub use overrides::{OverrideError, get_key, set_key};
+pub use params::initial_params;
 pub use position_front::{PositionFrontEnd, PositionSample};
 pub use trajectory::{
     Harmonic, HorizontalTrajectory, Jet4, SmoothStep, Term, Trajectory, sum_jet4,

@@ -19,6 +19,7 @@ pub mod batch;
 pub mod closed_loop;
 pub mod flight_logs;
 pub mod metrics;
+pub mod params_cmd;
 pub mod plots;
 pub mod progress;
 pub mod record;

@@ -46,6 +46,9 @@ enum Command {
     /// summary.json and figures into --out. `sil sweep merge DIR` joins shards. See
     /// docs/campaigns.md.
     Sweep(sil::sweep::SweepArgs),
+    /// The parameters `sil up` flies with, to and from QGroundControl .params files:
+    /// `sil params export`, `sil params import FILE.params`. See docs/parameters.md.
+    Params(sil::params_cmd::ParamsArgs),
 }
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
@@ -54,6 +57,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Some(Command::Run(args)) => sil::run::main(&args),
         Some(Command::Up(args)) => sil::up::main(&args),
         Some(Command::Sweep(args)) => sil::sweep::main(&args),
+        Some(Command::Params(args)) => sil::params_cmd::main(&args),
         None => {
             let scenario = Scenario::paper();
             tracing::info!(
