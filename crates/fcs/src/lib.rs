@@ -12,6 +12,7 @@
 //! | [`modes`] | flight modes (PX4 custom-mode encoding), arming, takeoff/land, failsafes |
 //! | [`text`] | fixed-capacity status texts (`STATUSTEXT`) |
 //! | [`position`] | the outer position loop: NE position error → φd, θd with exact ξ̇1d, ξ̈1d (command-filtered, tilt-limited) |
+//! | [`mission`] | uploaded mission items (MAVLink numbering), their validation and the plan in local NED |
 //! | [`waypoints`] | straight legs with a C⁴ speed profile, and waypoint sequencing (acceptance radius, hold) |
 //!
 //! One control step of the autopilot, in order:
@@ -22,6 +23,7 @@
 //! 3. [`detector::FaultDetector::update`] with that status → fault events and motor health.
 
 pub mod detector;
+pub mod mission;
 pub mod modes;
 pub mod params;
 pub mod position;
