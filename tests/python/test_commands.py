@@ -103,10 +103,11 @@ def test_command_int_broadcast_and_other_targets(vehicle):
     assert not v.armed()
 
 
-def test_mission_protocol_empty_lists_and_refused_upload(vehicle):
+def test_mission_protocol_empty_lists_and_refused_fence_upload(vehicle):
     """What QGroundControl and MAVProxy do on connect (download the mission, fence and rally
-    lists) gets an answer: each list is empty. An upload is refused at once with
-    MAV_MISSION_UNSUPPORTED and a STATUSTEXT, and no item is requested."""
+    lists) gets an answer: each list is empty. A fence upload is refused at once with
+    MAV_MISSION_UNSUPPORTED and a STATUSTEXT, and no item is requested (missions:
+    test_mission_protocol.py)."""
     v = vehicle
     for mission_type in (mavlink.MAV_MISSION_TYPE_MISSION, mavlink.MAV_MISSION_TYPE_FENCE,
                          mavlink.MAV_MISSION_TYPE_RALLY):
@@ -115,7 +116,7 @@ def test_mission_protocol_empty_lists_and_refused_upload(vehicle):
         count = v.wait("MISSION_COUNT", 3, since=m)
         assert (count.count, count.mission_type) == (0, mission_type)
     m = v.mark()
-    v.send("mission_count_send", 1, 1, 2, mavlink.MAV_MISSION_TYPE_MISSION)
+    v.send("mission_count_send", 1, 1, 2, mavlink.MAV_MISSION_TYPE_FENCE)
     ack = v.wait("MISSION_ACK", 3, since=m)
     assert ack.type == mavlink.MAV_MISSION_UNSUPPORTED
     assert "no mission storage" in v.wait_statustext("mission upload refused", since=m)

@@ -149,6 +149,7 @@ pub struct GcsCore {
     have_snapshot: bool,
     last_refusal_text_us: [Option<u64>; 3],
     refusals_since_text: [u64; 3],
+    mission: super::mission::MissionProtocol,
 }
 
 #[derive(Debug, Clone)]
@@ -198,6 +199,7 @@ impl GcsCore {
             have_snapshot: false,
             last_refusal_text_us: [None; 3],
             refusals_since_text: [0; 3],
+            mission: super::mission::MissionProtocol::default(),
         }
     }
 
@@ -231,6 +233,22 @@ impl GcsCore {
             .filter_map(|l| l.scheduler.shortest_interval_us())
             .min()
             .unwrap_or(u64::MAX)
+    }
+
+    /// The mission protocol (the stored mission, the current item).
+    pub fn mission(&self) -> &super::mission::MissionProtocol {
+        &self.mission
+    }
+
+    /// Wall-clock time for the mission protocol's retries and timeouts (any fixed epoch);
+    /// call it often (the hub does on every wake-up and every 50 ms).
+    pub fn mission_tick(&mut self, now: std::time::Duration, out: &mut Vec<Output>) {
+        self.mission.tick(now, out);
+    }
+
+    /// Once a second: `MISSION_CURRENT` to every link.
+    pub fn mission_second(&self, out: &mut Vec<Output>) {
+        self.mission.second(out);
     }
 
     /// The `HEARTBEAT` for the current state.
@@ -354,6 +372,17 @@ impl GcsCore {
                     Disposition::Handled
                 } else {
                     Disposition::Ignored // an answer to someone else's request
+                }
+            }
+            // The mission protocol for mission_type MISSION (gcs::mission); fence and rally
+            // points have no storage and keep the answers below.
+            m if mission_type_of(m) == Some(MavMissionType::MAV_MISSION_TYPE_MISSION) => {
+                let home = super::mission::home_of(&self.config.home);
+                let limit = self.params.f64(fcs::params::Param::GF_MAX_HOR_DIST);
+                match self.mission.on_message(&origin, m, &home, limit, out) {
+                    super::mission::Handled::Yes => Disposition::Handled,
+                    super::mission::Handled::Refused => Disposition::Refused,
+                    super::mission::Handled::Ignored => Disposition::Ignored,
                 }
             }
             MavMessage::MISSION_REQUEST_LIST(d) => {
@@ -693,6 +722,34 @@ impl GcsCore {
             MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
                 Ok(Decoded::Answer(vec![encode::autopilot_version()]))
             }
+            MavCmd::MAV_CMD_MISSION_START => {
+                if self.mission.mission().items.is_empty() {
+                    Err(CommandError::Denied("no mission uploaded".into()))
+                } else if !self.latest.armed {
+                    Err(CommandError::Denied("disarmed: arm first".into()))
+                } else {
+                    // The protocol and the checks are in place; the flight of an uploaded
+                    // plan is not (AUTO.MISSION flies the scenario's waypoints).
+                    Err(CommandError::Denied(
+                        "flying an uploaded mission is not supported yet".into(),
+                    ))
+                }
+            }
+            MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT => {
+                let seq = integer("param1 (item)", p1, 0..=i64::from(u16::MAX))?;
+                let mut sent = Vec::new();
+                self.mission
+                    .set_current(seq, &mut sent)
+                    .map_err(CommandError::Denied)?;
+                Ok(Decoded::Answer(
+                    sent.into_iter()
+                        .filter_map(|o| match o {
+                            Output::Send(_, m) => Some(m),
+                            _ => None,
+                        })
+                        .collect(),
+                ))
+            }
             other => Err(CommandError::Unsupported(format!("{other:?}"))),
         }
     }
@@ -901,6 +958,23 @@ impl GcsCore {
             }
         }
     }
+}
+
+/// The `mission_type` of a mission-protocol message (`None` for other messages).
+#[allow(deprecated)] // MISSION_ITEM, MISSION_REQUEST, MISSION_SET_CURRENT: still sent by tools
+fn mission_type_of(m: &MavMessage) -> Option<MavMissionType> {
+    Some(match m {
+        MavMessage::MISSION_COUNT(d) => d.mission_type,
+        MavMessage::MISSION_ITEM_INT(d) => d.mission_type,
+        MavMessage::MISSION_ITEM(d) => d.mission_type,
+        MavMessage::MISSION_REQUEST_LIST(d) => d.mission_type,
+        MavMessage::MISSION_REQUEST_INT(d) => d.mission_type,
+        MavMessage::MISSION_REQUEST(d) => d.mission_type,
+        MavMessage::MISSION_CLEAR_ALL(d) => d.mission_type,
+        MavMessage::MISSION_ACK(d) => d.mission_type,
+        MavMessage::MISSION_SET_CURRENT(_) => MavMissionType::MAV_MISSION_TYPE_MISSION,
+        _ => return None,
+    })
 }
 
 /// A `MISSION_ACK` to the sender of a mission-protocol message.

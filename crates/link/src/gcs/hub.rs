@@ -486,6 +486,10 @@ impl HubTask {
         let mut tick = tokio::time::interval(Duration::from_secs(1));
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         let mut out = Vec::new();
+        // Mission-protocol retries and timeouts (wall clock, gcs::mission).
+        let mut mission_tick = tokio::time::interval(Duration::from_millis(50));
+        mission_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let epoch = Instant::now();
         loop {
             tokio::select! {
                 biased;
@@ -494,7 +498,9 @@ impl HubTask {
                 Some((i, from, bytes)) = dgrams.recv() => self.datagram(i, from, &bytes, &mut out),
                 Some(s) = snapshots.recv() => self.core.on_snapshot(&s, &mut out),
                 _ = tick.tick() => self.second(&mut out),
+                _ = mission_tick.tick() => {}
             }
+            self.core.mission_tick(epoch.elapsed(), &mut out);
             self.dispatch(&mut out);
         }
         // Send what is still queued (a last STATUSTEXT or ACK), then flush the logs.
@@ -511,6 +517,7 @@ impl HubTask {
 
     fn second(&mut self, out: &mut Vec<Output>) {
         out.push(Output::Send(Dest::All, self.core.heartbeat()));
+        self.core.mission_second(out);
         let boot_ms = (self.core.latest().time_us / 1000).min(u64::from(u32::MAX)) as u32;
         let latest = self.core.latest();
         let sim = (latest.sim_rx_dropped, latest.sim_rx_refused);

@@ -17,6 +17,8 @@
 //! - [`core`]: the protocol without sockets — commands (each answered by `COMMAND_ACK`),
 //!   parameters (over `fcs::params::ParamStore`), setpoints, `TIMESYNC`, and per-link stream
 //!   scheduling on the autopilot clock. Unit-tested message by message.
+//! - [`mission`]: the mission protocol (upload, download, clear, current item) over
+//!   `fcs::mission`'s item checks.
 //! - [`hub`]: the transport ([`Gcs::start`]), `udpin` peer tables, `.tlog` files, counters.
 //! - [`port`]: [`ControlPort`], the control loop's end.
 //! - [`types`]: what crosses between them, in the project's own types.
@@ -31,6 +33,7 @@ pub mod core;
 pub mod encode;
 mod ftp;
 pub mod hub;
+pub mod mission;
 pub mod mode;
 pub mod persist;
 pub mod port;

@@ -957,7 +957,7 @@ fn mission_acks(out: &[Output]) -> Vec<(MavMissionResult, MavMissionType)> {
 
 #[test]
 #[allow(deprecated)] // checks that the deprecated MISSION_REQUEST is not sent either
-fn the_mission_protocol_answers_an_empty_list_and_refuses_uploads_with_a_reason() {
+fn the_mission_protocol_answers_empty_lists_and_refuses_fence_uploads_with_a_reason() {
     // QGroundControl downloads the mission, fence and rally lists on connect; an autopilot that
     // stays silent gets retries and a "mission transfer failed" error. We store none: each
     // list is empty, clearing is accepted, an upload is refused before any item is requested.
@@ -997,12 +997,13 @@ fn the_mission_protocol_answers_an_empty_list_and_refuses_uploads_with_a_reason(
         );
     }
 
+    // Fence and rally points have no storage (missions do: gcs::mission's tests).
     let upload = |count| {
         MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
             count,
             target_system: 1,
             target_component: 1,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
             opaque_id: 0,
         })
     };
@@ -1012,7 +1013,7 @@ fn the_mission_protocol_answers_an_empty_list_and_refuses_uploads_with_a_reason(
         mission_acks(&out),
         [(
             MavMissionResult::MAV_MISSION_UNSUPPORTED,
-            MavMissionType::MAV_MISSION_TYPE_MISSION
+            MavMissionType::MAV_MISSION_TYPE_FENCE
         )]
     );
     assert_eq!(texts(&out), ["mission upload refused: no mission storage"]);
