@@ -11,6 +11,9 @@ import pytest
 from ftquad_gcs import GcsError, mavlink, text_of
 
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+#: Wall-clock wait for one answer [s]. Answers come within milliseconds on an idle machine;
+#: with seven builds on two cores the GCS thread was seen starved for over 3 s, so 10 s.
+ANSWER_S = 10.0
 REL_INT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 
 
@@ -55,25 +58,33 @@ def upload(v, items, answer=True):
     v.send("mission_count_send", 1, 1, len(items), MISSION)
     for it in items:
         # (A re-sent request for the previous item may still be on its way: skip it.)
-        req = v.wait(["MISSION_REQUEST_INT", "MISSION_ACK"], 3,
+        req = v.wait(["MISSION_REQUEST_INT", "MISSION_ACK"], ANSWER_S,
                      lambda r, s=it["seq"]: r.get_type() == "MISSION_ACK" or r.seq == s, since=m)
         if req.get_type() == "MISSION_ACK":
             return req
         assert req.seq == it["seq"], (req.seq, it["seq"])
         m = v.mark()
         send_item(v, it)
-    return v.wait("MISSION_ACK", 3, since=m)
+    return v.wait("MISSION_ACK", ANSWER_S, since=m)
 
 
 def download(v):
-    m = v.mark()
-    v.send("mission_request_list_send", 1, 1, MISSION)
-    n = v.wait("MISSION_COUNT", 3, lambda c: c.mission_type == MISSION, since=m).count
+    """As a ground station downloads: each request is sent again if unanswered (as QGC does)."""
+    def ask(send, types, cond):
+        for _ in range(3):
+            m = v.mark()
+            send()
+            try:
+                return v.wait(types, ANSWER_S / 3, cond, since=m)
+            except GcsError:
+                continue
+        raise GcsError(f"no {types} after 3 requests")
+    n = ask(lambda: v.send("mission_request_list_send", 1, 1, MISSION), "MISSION_COUNT",
+            lambda c: c.mission_type == MISSION).count
     got = []
     for seq in range(n):
-        m = v.mark()
-        v.send("mission_request_int_send", 1, 1, seq, MISSION)
-        got.append(v.wait("MISSION_ITEM_INT", 3, lambda i, s=seq: i.seq == s, since=m))
+        got.append(ask(lambda s=seq: v.send("mission_request_int_send", 1, 1, s, MISSION), "MISSION_ITEM_INT",
+                       lambda i, s=seq: i.seq == s))
     v.send("mission_ack_send", 1, 1, mavlink.MAV_MISSION_ACCEPTED, MISSION)
     return got
 
@@ -94,7 +105,7 @@ def assert_same(got, want):
     assert [g.current for g in got] == [1] + [0] * (len(got) - 1)
 
 
-def text_since(v, m, contains, timeout=3.0):
+def text_since(v, m, contains, timeout=ANSWER_S):
     """The whole STATUSTEXT containing `contains` received after `m`: a single one (id 0), or
     the last chunk of a long one, whose text the helper replaced by the joined whole (earlier
     chunks are 50 bytes, the joined text longer)."""
@@ -113,21 +124,21 @@ def test_upload_then_download_gives_every_field_back_and_clear_empties_it(vehicl
     assert ack.type == mavlink.MAV_MISSION_ACCEPTED, ack
     assert_same(download(v), items)
     # MISSION_CURRENT (once a second) counts the items.
-    cur = v.wait("MISSION_CURRENT", 3, lambda c: c.total == len(items))
+    cur = v.wait("MISSION_CURRENT", ANSWER_S, lambda c: c.total == len(items))
     assert cur.seq == 0
     # The legacy MISSION_REQUEST is answered with MISSION_ITEM_INT, as PX4 does.
     m = v.mark()
     v.send("mission_request_send", 1, 1, 3, MISSION)
-    got = v.wait("MISSION_ITEM_INT", 3, lambda i: i.seq == 3, since=m)
+    got = v.wait("MISSION_ITEM_INT", ANSWER_S, lambda i: i.seq == 3, since=m)
     assert (got.x, got.y, got.z) == (items[3]["x"], items[3]["y"], items[3]["z"])
     # An item beyond the list does not exist.
     m = v.mark()
     v.send("mission_request_int_send", 1, 1, 9, MISSION)
-    assert v.wait("MISSION_ACK", 3, since=m).type == mavlink.MAV_MISSION_INVALID_SEQUENCE
+    assert v.wait("MISSION_ACK", ANSWER_S, since=m).type == mavlink.MAV_MISSION_INVALID_SEQUENCE
 
     m = v.mark()
     v.send("mission_clear_all_send", 1, 1, MISSION)
-    assert v.wait("MISSION_ACK", 3, since=m).type == mavlink.MAV_MISSION_ACCEPTED
+    assert v.wait("MISSION_ACK", ANSWER_S, since=m).type == mavlink.MAV_MISSION_ACCEPTED
     assert download(v) == []
 
 
@@ -137,10 +148,10 @@ def test_set_current_by_message_and_by_command(vehicle):
     assert upload(v, square(lat, lon)).type == mavlink.MAV_MISSION_ACCEPTED
     m = v.mark()
     v.send("mission_set_current_send", 1, 1, 3)
-    assert v.wait("MISSION_CURRENT", 3, lambda c: c.seq == 3, since=m).total == 5
+    assert v.wait("MISSION_CURRENT", ANSWER_S, lambda c: c.seq == 3, since=m).total == 5
     m = v.mark()
     assert v.command(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 1) == mavlink.MAV_RESULT_ACCEPTED
-    v.wait("MISSION_CURRENT", 3, lambda c: c.seq == 1, since=m)
+    v.wait("MISSION_CURRENT", ANSWER_S, lambda c: c.seq == 1, since=m)
     assert [g.current for g in download(v)] == [0, 1, 0, 0, 0]
     # Out of the list: refused, the current item stays.
     m = v.mark()
@@ -150,7 +161,7 @@ def test_set_current_by_message_and_by_command(vehicle):
     m = v.mark()
     v.send("mission_set_current_send", 1, 1, 5)
     assert text_since(v, m, "MISSION_SET_CURRENT") == "MISSION_SET_CURRENT 5: not in the mission of 5 items"
-    assert v.wait("MISSION_CURRENT", 3, since=m).seq == 1
+    assert v.wait("MISSION_CURRENT", ANSWER_S, since=m).seq == 1
 
 
 def test_an_unanswered_request_is_sent_again(vehicle):
@@ -160,16 +171,16 @@ def test_an_unanswered_request_is_sent_again(vehicle):
     items = square(lat, lon)[:2]
     m = v.mark()
     v.send("mission_count_send", 1, 1, len(items), MISSION)
-    first = v.wait("MISSION_REQUEST_INT", 3, since=m)
-    again = v.wait("MISSION_REQUEST_INT", 3, since=v.mark())
+    first = v.wait("MISSION_REQUEST_INT", ANSWER_S, since=m)
+    again = v.wait("MISSION_REQUEST_INT", ANSWER_S, since=v.mark())
     assert first.seq == again.seq == 0
     # Then answered: the transfer completes.
     m = v.mark()
     send_item(v, items[0])
-    assert v.wait("MISSION_REQUEST_INT", 3, lambda r: r.seq == 1, since=m)
+    assert v.wait("MISSION_REQUEST_INT", ANSWER_S, lambda r: r.seq == 1, since=m)
     m = v.mark()
     send_item(v, items[1])
-    assert v.wait("MISSION_ACK", 3, since=m).type == mavlink.MAV_MISSION_ACCEPTED
+    assert v.wait("MISSION_ACK", ANSWER_S, since=m).type == mavlink.MAV_MISSION_ACCEPTED
 
 
 # Each refusal: the item (number 1 of two), the MAV_MISSION_RESULT and the STATUSTEXT.
@@ -233,7 +244,7 @@ def test_fence_and_rally_uploads_keep_their_refusal(vehicle):
     v = vehicle
     m = v.mark()
     v.send("mission_count_send", 1, 1, 2, mavlink.MAV_MISSION_TYPE_FENCE)
-    ack = v.wait("MISSION_ACK", 3, since=m)
+    ack = v.wait("MISSION_ACK", ANSWER_S, since=m)
     assert (ack.type, ack.mission_type) == (mavlink.MAV_MISSION_UNSUPPORTED, mavlink.MAV_MISSION_TYPE_FENCE)
     with pytest.raises(GcsError):
         v.wait("MISSION_REQUEST_INT", 0.5, since=m)
