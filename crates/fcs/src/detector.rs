@@ -18,6 +18,14 @@
 //!   (and a quarter of the trigger level) since the last report, at most every 0.5 s, so the
 //!   ground station sees the converged size of the loss, not only its first crossing.
 //!
+//! - **common mode**: when all four filtered estimates have one sign, each beyond the trigger
+//!   level, and agree within [`COMMON_MODE_SPREAD_FRAC`] of their mean for [`COMMON_MODE_S`],
+//!   the cause is the model, not four motors (an `F_max` or output mapping that disagrees with
+//!   the plant, a wrong mass): one warning ([`FaultDetector::take_common_mode`], "all 4 motors
+//!   2.0 N lost alike: F_max or mapping?", within `STATUSTEXT`'s 50 characters), again
+//!   only after the estimates have stopped agreeing. No motor is flagged for it: the isolation
+//!   margin above is zero when all four move alike.
+//!
 //! Events become `STATUSTEXT` ([`DetectorEvent::notice`]: "motor 2: thrust loss 30 % (2.1 N)")
 //! and the `SYS_STATUS` motor-outputs health bit ([`FaultDetector::healthy`]).
 //! Measured delays, isolation and false alarms: `docs/fault-detection.md`.
@@ -183,6 +191,12 @@ impl DetectorEvents {
 
 /// Minimum time between two reports about one flagged motor \[s\].
 const CHANGE_REPORT_MIN_S: f64 = 0.5;
+/// All four estimates agree when their spread (max − min) is within this fraction of their
+/// mean magnitude.
+pub const COMMON_MODE_SPREAD_FRAC: f64 = 0.25;
+/// ... for this long \[s\]: longer than a vertical gust moves all four alike, far shorter
+/// than a mapping error lasts (the whole flight).
+pub const COMMON_MODE_S: f64 = 2.0;
 
 /// The detector state: per motor, the filtered loss and the persistence timers.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -194,6 +208,12 @@ pub struct FaultDetector {
     reported_n: [f64; 4],
     reported_at_s: [f64; 4],
     last_time_s: Option<f64>,
+    /// Since when all four estimates agree (common mode), if they do.
+    common_since_s: Option<f64>,
+    /// The common-mode warning was given for the current episode.
+    common_reported: bool,
+    /// A common-mode warning not yet taken.
+    common_pending: Option<Notice>,
 }
 
 impl FaultDetector {
@@ -252,6 +272,7 @@ impl FaultDetector {
             let raw = -df_hat_n[i];
             self.loss_n[i] += alpha * (raw - self.loss_n[i]);
         }
+        self.watch_common_mode(time_s, p);
         for i in 0..4 {
             let loss = self.loss_n[i];
             // Isolation margin: what a loss on motor i alone explains is its excess over the
@@ -317,6 +338,40 @@ impl FaultDetector {
             }
         }
         ev
+    }
+
+    /// The common-mode warning raised by the last updates, once (`None` when there is none).
+    pub fn take_common_mode(&mut self) -> Option<Notice> {
+        self.common_pending.take()
+    }
+
+    fn watch_common_mode(&mut self, time_s: f64, p: &DetectorParams) {
+        let l = &self.loss_n;
+        let (lo, hi) = (l.min(), l.max());
+        let mean = l.mean();
+        let agree = (lo > p.trigger_n || hi < -p.trigger_n)
+            && hi - lo <= COMMON_MODE_SPREAD_FRAC * mean.abs();
+        if !agree {
+            self.common_since_s = None;
+            // A new episode only once the estimates are back near zero.
+            if l.amax() < p.trigger_n {
+                self.common_reported = false;
+            }
+            return;
+        }
+        let since = *self.common_since_s.get_or_insert(time_s);
+        if !self.common_reported && time_s - since >= COMMON_MODE_S - 1e-9 {
+            self.common_reported = true;
+            let what = if mean > 0.0 { "lost" } else { "gained" };
+            self.common_pending = Some(Notice {
+                time_s,
+                severity: Severity::Warning,
+                text: Text::format(format_args!(
+                    "all 4 motors {:.1} N {what} alike: F_max or mapping?",
+                    mean.abs()
+                )),
+            });
+        }
     }
 }
 
@@ -387,6 +442,80 @@ mod tests {
             events[1].notice().text.as_str(),
             "motor 2: thrust recovered"
         );
+    }
+
+    /// Runs `d` for `seconds` at 1 kHz from `t0` with the estimate `df`; returns the events and
+    /// the common-mode warnings.
+    fn run(
+        d: &mut FaultDetector,
+        p: &DetectorParams,
+        t0: f64,
+        seconds: f64,
+        df: Vec4,
+    ) -> (Vec<DetectorEvent>, Vec<Notice>) {
+        let (mut events, mut warnings) = (vec![], vec![]);
+        for k in 0..(seconds * 1000.0).round() as u64 {
+            let t = t0 + k as f64 * 1e-3;
+            events.extend(d.update(t, &df, &Vec4::repeat(5.0), p).iter().copied());
+            warnings.extend(d.take_common_mode());
+        }
+        (events, warnings)
+    }
+
+    #[test]
+    fn four_estimates_alike_warn_once_and_flag_no_motor() {
+        let p = params();
+        let mut d = FaultDetector::new();
+        // An F_max the plant disagrees with: about -2 N on every motor (what a controller with
+        // 20 % too small an F_max reads against a normalised-rotor-speed plant), ±0.2 N apart.
+        let df = Vec4::new(2.0, 2.2, 2.0, 2.2);
+        let (events, warnings) = run(&mut d, &p, 0.0, 1.9, df);
+        assert!(events.is_empty() && warnings.is_empty(), "before 2 s");
+        let (events, warnings) = run(&mut d, &p, 1.9, 3.0, df);
+        assert!(events.is_empty(), "no motor flagged: {events:?}");
+        assert!(d.healthy());
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        // 2 s after the filtered estimates pass the trigger level (a few ms after the start).
+        assert!(
+            (2.0..2.1).contains(&warnings[0].time_s),
+            "{}",
+            warnings[0].time_s
+        );
+        assert_eq!(
+            warnings[0].text.as_str(),
+            "all 4 motors 2.1 N gained alike: F_max or mapping?"
+        );
+        // Back to zero, then lost alike: a new episode, warned again.
+        run(&mut d, &p, 4.9, 0.5, Vec4::zeros());
+        let (_, warnings) = run(&mut d, &p, 5.4, 2.5, Vec4::repeat(-1.5));
+        assert_eq!(warnings.len(), 1);
+        assert!(
+            warnings[0]
+                .text
+                .as_str()
+                .starts_with("all 4 motors 1.5 N lost alike")
+        );
+    }
+
+    #[test]
+    fn one_motor_or_a_spread_is_not_common_mode() {
+        let p = params();
+        // One motor lost: flagged, no warning.
+        let mut d = FaultDetector::new();
+        let (events, warnings) = run(&mut d, &p, 0.0, 4.0, Vec4::new(0.0, -2.0, 0.0, 0.0));
+        assert!(warnings.is_empty());
+        assert!(matches!(
+            events[0],
+            DetectorEvent::Detected { motor_index: 1, .. }
+        ));
+        // All four beyond the trigger but far apart (a drag moment and a gust): no warning.
+        let mut d = FaultDetector::new();
+        let (_, warnings) = run(&mut d, &p, 0.0, 4.0, Vec4::new(-0.5, -1.5, -0.5, -1.5));
+        assert!(warnings.is_empty());
+        // Alike but below the trigger level: no warning.
+        let mut d = FaultDetector::new();
+        let (_, warnings) = run(&mut d, &p, 0.0, 4.0, Vec4::repeat(-0.3));
+        assert!(warnings.is_empty());
     }
 
     #[test]
