@@ -207,6 +207,28 @@ impl OutputMapping {
     }
 }
 
+/// Where the autopilot takes the body rates p, q, r from (`sim.rates`). The attitude, altitude
+/// and velocities always come from the state message; `sil batch` flies the true state either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RateSource {
+    /// The state message's rates (`ODOMETRY` or `HIL_STATE_QUATERNION`).
+    #[default]
+    State,
+    /// `HIL_SENSOR`'s gyro (FRD, what PX4 flies on), from the sensor sample with the same
+    /// `time_usec` as the state.
+    Gyro,
+}
+
+impl RateSource {
+    /// The name used in scenario files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            RateSource::State => "state",
+            RateSource::Gyro => "gyro",
+        }
+    }
+}
+
 /// A pass criterion on one metric of one controller's run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Criterion {
@@ -276,6 +298,8 @@ pub struct Scenario {
     pub seed: u64,
     /// Force → actuator control mapping (`output`).
     pub output: OutputMapping,
+    /// Where the autopilot takes body rates from (`sim.rates`).
+    pub rates: RateSource,
     /// Pass criteria (`[[criteria]]`).
     pub criteria: Vec<Criterion>,
     /// Complete-loss recovery (`[recovery]`): when the fault detector isolates a rotor that has

@@ -63,6 +63,7 @@ pub(crate) struct RawVehicle {
     pub thrust_coeff_n_s2: Option<f64>,
     pub gravity_m_s2: Option<f64>,
     pub force_max_n: Option<f64>,
+    pub rotor_speed_max_rad_s: Option<f64>,
     pub frame: Option<RawFrame>,
     pub rotor: Option<Vec<RawRotor>>,
 }
@@ -146,6 +147,14 @@ pub(crate) enum RawAllocation {
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawSim {
     pub duration_s: f64,
+    pub rates: Option<RawRates>,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum RawRates {
+    State,
+    Gyro,
 }
 
 #[derive(Debug, Deserialize)]

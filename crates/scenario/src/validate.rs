@@ -6,7 +6,7 @@ use crate::raw::*;
 use crate::trajectory::{Harmonic, HorizontalTrajectory, SmoothStep, Term, Trajectory};
 use crate::{
     Criterion, DEFAULT_LEG_ACCEL_MAX_M_S2, Horizontal, MAX_GAIN_DT, MAX_TILT_RAD, METRIC_PATHS,
-    OutputMapping, PlantKind, PositionControl, RATE_HZ_RANGE, Scenario,
+    OutputMapping, PlantKind, PositionControl, RATE_HZ_RANGE, RateSource, Scenario,
 };
 use dobc::{Allocation, Gains, Law, Model, State, Vec4, Vehicle, VehicleError};
 use nalgebra::Vector3;
@@ -17,6 +17,9 @@ use toml::de::DeTable;
 /// Largest number of steps a scenario may ask for (10⁹: about 11.6 days at 1 kHz).
 const MAX_STEPS: f64 = 1e9;
 
+/// Relative tolerance within which a given `force_max_n` agrees with `thrust_coeff_n_s2 ·
+/// rotor_speed_max_rad_s²` (decimal round-off of the two keys, nothing physical).
+const ROTOR_SPEED_FORCE_TOLERANCE: f64 = 1e-9;
 /// Relative tolerance on `duration_s · rate_hz` being a whole number.
 const STEP_COUNT_REL_TOL: f64 = 1e-9;
 
@@ -191,6 +194,10 @@ fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
     let plant_vehicle_raw = raw.plant.as_ref().and_then(|p| p.vehicle.as_ref());
     let plant_model = plant_model(ctx, &model, plant_vehicle_raw)?;
     let plant = plant(ctx, raw.plant)?;
+    let rates = match raw.sim.as_ref().and_then(|s| s.rates) {
+        None | Some(RawRates::State) => RateSource::State,
+        Some(RawRates::Gyro) => RateSource::Gyro,
+    };
     let (duration_s, steps) = sim(ctx, raw.sim, rate_hz)?;
     let initial = initial(ctx, raw.initial, &plant)?;
     let (reference, horizontal_terms) = reference(ctx, raw.reference, raw.waypoint.is_some())?;
@@ -229,6 +236,7 @@ fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
         noise,
         seed,
         output,
+        rates,
         criteria,
         recovery,
     })
@@ -314,7 +322,27 @@ fn vehicle(ctx: &Ctx<'_>, raw: Option<RawVehicle>) -> Result<Vehicle> {
         base.map(|b| b.thrust_coeff_n_s2),
     )?;
     let gravity_m_s2 = scalar("gravity_m_s2", v.gravity_m_s2, base.map(|b| b.gravity_m_s2))?;
-    let force_max_n = scalar("force_max_n", v.force_max_n, base.map(|b| b.force_max_n))?;
+    let force_max_n = match v.rotor_speed_max_rad_s {
+        // F_max = c · ω_max², so a plant that takes normalised rotor speeds (ω = u · ω_max) and
+        // the controller's force limit cannot disagree.
+        Some(w) => {
+            let w = ctx.positive("vehicle.rotor_speed_max_rad_s", w)?;
+            let derived = thrust_coeff_n_s2 * w * w;
+            if let Some(given) = v.force_max_n
+                && (given - derived).abs() > ROTOR_SPEED_FORCE_TOLERANCE * derived
+            {
+                return Err(ctx.err(
+                    "vehicle.force_max_n",
+                    Problem::Invalid,
+                    format!(
+                        "{given} N disagrees with thrust_coeff_n_s2 · rotor_speed_max_rad_s² = {thrust_coeff_n_s2} · {w}² = {derived} N; give one of the two"
+                    ),
+                ));
+            }
+            ctx.positive("vehicle.force_max_n", derived)?
+        }
+        None => scalar("force_max_n", v.force_max_n, base.map(|b| b.force_max_n))?,
+    };
     let inertia_kg_m2 = match v.inertia_kg_m2.or(base.map(|b| b.inertia_kg_m2)) {
         Some(i) => {
             for (k, x) in i.iter().enumerate() {

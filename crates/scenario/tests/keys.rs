@@ -424,3 +424,63 @@ fn air_and_allocation_keys_reach_the_plant_and_the_model() {
     let clip = parse(&MINIMAL.replace("rate_hz = 1000", "rate_hz = 1000\nallocation = \"clip\""));
     assert_eq!(clip.model.allocation(), dobc::Allocation::Clip);
 }
+
+#[test]
+fn rotor_speed_max_derives_f_max_from_the_thrust_coefficient() {
+    // F_max = c · ω_max²: 3.13e-5 · 600² = 11.268 N, the preset's 9.81 N replaced.
+    let s = parse(&MINIMAL.replace(
+        "preset = \"paper\"",
+        "preset = \"paper\"\nrotor_speed_max_rad_s = 600.0",
+    ));
+    assert_eq!(s.vehicle.force_max_n, 3.13e-5 * 600.0 * 600.0);
+    assert_eq!(s.model.vehicle().force_max_n, s.vehicle.force_max_n);
+    // Given both, they must agree (to decimal round-off).
+    let s = parse(&MINIMAL.replace(
+        "preset = \"paper\"",
+        "preset = \"paper\"\nthrust_coeff_n_s2 = 5e-6\nrotor_speed_max_rad_s = 1000.0\nforce_max_n = 5.0",
+    ));
+    assert_eq!(s.vehicle.force_max_n, 5.0);
+    common::refuse(
+        &MINIMAL.replace(
+            "preset = \"paper\"",
+            "preset = \"paper\"\nthrust_coeff_n_s2 = 5e-6\nrotor_speed_max_rad_s = 1000.0\nforce_max_n = 6.0",
+        ),
+        "vehicle.force_max_n",
+        scenario::Problem::Invalid,
+        &["6 N disagrees", "= 5 N", "give one of the two"],
+    );
+    common::refuse(
+        &MINIMAL.replace(
+            "preset = \"paper\"",
+            "preset = \"paper\"\nrotor_speed_max_rad_s = -1.0",
+        ),
+        "vehicle.rotor_speed_max_rad_s",
+        scenario::Problem::OutOfRange,
+        &[],
+    );
+    // Too slow a rotor to hover (4 · c · ω² < m g) is refused like a too small F_max.
+    common::refuse(
+        &MINIMAL.replace(
+            "preset = \"paper\"",
+            "preset = \"paper\"\nrotor_speed_max_rad_s = 100.0",
+        ),
+        "vehicle.force_max_n",
+        scenario::Problem::OutOfRange,
+        &[],
+    );
+}
+
+#[test]
+fn sim_rates_defaults_to_the_state_and_takes_the_gyro() {
+    assert_eq!(parse(MINIMAL).rates, scenario::RateSource::State);
+    let s = parse(&MINIMAL.replace("duration_s = 10.0", "duration_s = 10.0\nrates = \"gyro\""));
+    assert_eq!(s.rates, scenario::RateSource::Gyro);
+    let s = parse(&MINIMAL.replace("duration_s = 10.0", "duration_s = 10.0\nrates = \"state\""));
+    assert_eq!(s.rates, scenario::RateSource::State);
+    common::refuse(
+        &MINIMAL.replace("duration_s = 10.0", "duration_s = 10.0\nrates = \"imu\""),
+        "sim.rates",
+        scenario::Problem::UnknownValue,
+        &[],
+    );
+}

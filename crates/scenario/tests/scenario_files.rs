@@ -45,6 +45,7 @@ fn every_file_in_scenarios_loads_and_is_named_after_its_file() {
             "lost-rotor-recovery",
             "noisy",
             "paper",
+            "rotorpy",
             "saturation",
             "saturation-tw1.4",
             "saturation-tw1.6",
@@ -52,6 +53,36 @@ fn every_file_in_scenarios_loads_and_is_named_after_its_file() {
             "x-frame"
         ]
     );
+}
+
+#[test]
+fn rotorpy_is_rotorpys_px4_preset_with_f_max_from_its_rotor_speed_and_the_gyro_rates() {
+    let s = load("rotorpy");
+    let v = s.model.vehicle();
+    // px4_sihsim_quadx_params: k_eta = 5e-6, rotor_speed_max = 1000 rad/s -> 5 N per rotor.
+    assert_eq!(v.force_max_n, 5e-6 * 1000.0 * 1000.0);
+    assert_eq!((v.mass_kg, v.inertia_kg_m2), (1.0, [0.025, 0.025, 0.030]));
+    // Rotors 0.17 m forward/aft and left/right, PX4 numbering, 1 and 2 CCW (rotor_directions -1).
+    let r = v.rotors;
+    for (i, (x, y, spin)) in [
+        (0.17, 0.17, dobc::Spin::Ccw),
+        (-0.17, -0.17, dobc::Spin::Ccw),
+        (0.17, -0.17, dobc::Spin::Cw),
+        (-0.17, 0.17, dobc::Spin::Cw),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        assert!(
+            (r[i].x_m - x).abs() < 1e-12 && (r[i].y_m - y).abs() < 1e-12,
+            "rotor {i}"
+        );
+        assert_eq!(r[i].spin, spin, "rotor {i}");
+    }
+    assert_eq!(s.output, scenario::OutputMapping::NormalizedRotorSpeed);
+    assert_eq!(s.rates, scenario::RateSource::Gyro);
+    // Yaw torque per newton k_m / k_eta = 0.02 m.
+    assert!((v.drag_coeff_n_m_s2 / v.thrust_coeff_n_s2 - 0.02).abs() < 1e-15);
 }
 
 #[test]
