@@ -92,6 +92,11 @@ pub struct FlightComputer {
     position_front: Option<(PositionFrontEnd, PositionFrontEnd)>,
     /// AUTO.MISSION was flying at the last step.
     in_mission: bool,
+    /// The scenario's initial heading `initial.psi_rad` [rad].
+    initial_yaw_rad: f64,
+    /// Added to the mission's yaw reference: the heading at arming minus the scenario's
+    /// initial heading, so a plant that starts facing elsewhere is not given a yaw step [rad].
+    yaw_offset_rad: f64,
     start: Start,
     params: ParamStore,
     fc: Option<FlightControl>,
@@ -296,6 +301,8 @@ impl FlightComputer {
             trajectory: scenario.reference.clone(),
             position_front: PositionFrontEnd::for_scenario(scenario).map(|f| (f.clone(), f)),
             in_mission: false,
+            initial_yaw_rad: scenario.initial.xi1[2],
+            yaw_offset_rad: 0.0,
             start,
             params,
             fc: None,
@@ -602,6 +609,9 @@ impl FlightComputer {
         let xi = paper_state(state);
         let (vehicle, start) = (self.vehicle, self.start);
         let mission_epoch_s = self.mission_epoch_s(t_s); // reliability: sim_watch.rs
+        if self.fc.is_none() && start == Start::Mission {
+            self.yaw_offset_rad = yaw_offset(xi.xi1[2], self.initial_yaw_rad); // armed now
+        }
         self.keep_offboard_stream_alive(t_s);
         let fc = self.fc.get_or_insert_with(|| match start {
             Start::Mission => FlightControl::new_mission_armed(&vehicle, &xi, mission_epoch_s),
@@ -629,6 +639,10 @@ impl FlightComputer {
                 None,
             ),
         };
+        let mission_reference = mission_reference.map(|mut r| {
+            r.pos[2] += self.yaw_offset_rad;
+            r
+        });
         let gcs_silence_s = self
             .port
             .as_ref()
@@ -643,6 +657,9 @@ impl FlightComputer {
             mission_reference,
         };
         let out = fc.step(&inputs, &self.params);
+        if out.just_armed {
+            self.yaw_offset_rad = yaw_offset(xi.xi1[2], self.initial_yaw_rad);
+        }
         if xi.is_finite() {
             self.last_state = Some(xi);
         }
@@ -675,6 +692,10 @@ impl FlightComputer {
                     .update(t_s, &status.df_hat, &status.force_n, &self.detector_params);
             for e in events.iter() {
                 let n = e.notice();
+                self.status(fcs_severity(n.severity), &n.text);
+            }
+            if let Some(n) = self.detector.take_common_mode() {
+                eprintln!("autopilot: t = {:.3} s: {}", n.time_s, n.text.as_str());
                 self.status(fcs_severity(n.severity), &n.text);
             }
         } else if out.just_disarmed {
@@ -780,5 +801,21 @@ impl FlightComputer {
             sim_rx_dropped: self.sim_watch.counts.0,
             sim_rx_refused: self.sim_watch.counts.1,
         });
+    }
+}
+
+/// The mission yaw offset for a vehicle armed at heading `armed_rad` when the scenario starts at
+/// `initial_rad`: their difference wrapped to (−π, π] (0 exactly when they agree, so a plant
+/// that starts where the scenario says flies the scenario's yaw reference unchanged).
+fn yaw_offset(armed_rad: f64, initial_rad: f64) -> f64 {
+    let d = armed_rad - initial_rad;
+    if !d.is_finite() {
+        return 0.0;
+    }
+    let w = d - std::f64::consts::TAU * (d / std::f64::consts::TAU).round();
+    if w <= -std::f64::consts::PI {
+        w + std::f64::consts::TAU
+    } else {
+        w
     }
 }

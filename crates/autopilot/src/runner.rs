@@ -11,6 +11,20 @@
 //! - an older sample is dropped (counted); a gap between consecutive samples other than one
 //!   period is counted as a clock gap (it never happens with plant-sim: it does not advance
 //!   without an answer);
+//! - with `sim.rates = "gyro"` a sample is the state message *and* the `HIL_SENSOR` with the
+//!   same `time_usec`, in either order (plant-sim sends the sensors first, PX4-style
+//!   simulators the state first): the step runs once both are in, with the gyro's rates;
+//! - **a plant that moved on**: when a newer sample is already waiting the moment an answer has
+//!   been sent, the plant did not wait for that answer (a PX4-style simulator with an answer
+//!   timeout: RotorPy waits 10 ms, then flies zero rotor speed) and will fly the late answer as
+//!   the answer to that newer sample, and every later answer one sample late, because it takes
+//!   the oldest answer queued. The next new sample is then stepped but not answered
+//!   (`answers_withheld`), which empties the plant's queue: from the sample after it, each
+//!   answer is flown on the sample it was computed for. plant-sim never sends a newer sample
+//!   before the answer, so it never sees this. An answer that missed the plant's wait but went
+//!   out before its next sample came cannot be told from a punctual one from here (a slow plant
+//!   step looks the same, and withholding on such a guess cost far more than it saved:
+//!   docs/sim-link.md, "RotorPy");
 //! - the control path never reads the wall clock; the wall clock only paces heartbeats before
 //!   the first sample and the liveness timeouts.
 //!
@@ -30,7 +44,7 @@ use link::{
     ActuatorCommand, AutopilotIn, AutopilotLink, Endpoint, GeoOrigin, LinkError, StateSample, Wait,
 };
 use rt::{Histogram, Percentiles, Shutdown};
-use scenario::Scenario;
+use scenario::{RateSource, Scenario};
 use std::fs::File;
 use std::time::{Duration, Instant};
 
@@ -126,6 +140,14 @@ pub struct Summary {
     pub state_source: Option<&'static str>,
     /// GCS messages dropped because the GCS thread was behind.
     pub gcs_dropped: u64,
+    /// Where the body rates came from ("state" / "gyro", `sim.rates`).
+    pub rates: &'static str,
+    /// `rates = "gyro"`: state samples not flown because no `HIL_SENSOR` of their
+    /// `time_usec` came.
+    pub unmatched_states: u64,
+    /// Lockstep: samples stepped but not answered because the plant had moved on without the
+    /// previous answer (module doc).
+    pub answers_withheld: u64,
     /// CPU time of this process [s].
     pub cpu_s: Option<f64>,
     /// Real time: |actual period − nominal period| between consecutive step starts.
@@ -152,6 +174,23 @@ struct FlightLoop<'a> {
     plant_stopping: bool,
     refusals_logged: u32,
     summary: Summary,
+    /// Where the body rates come from (`sim.rates`).
+    rates: RateSource,
+    /// `rates = "gyro"`: the latest sensor sample and its `time_usec`.
+    gyro: Option<(u64, plant::sensors::SensorSample)>,
+    /// `rates = "gyro"`: a state waiting for the gyro sample with its `time_usec`.
+    pending: Option<StateSample>,
+    /// `rates = "gyro"`: states that found no gyro sample of their time (the first is logged).
+    unmatched: u64,
+}
+
+/// True when `msg` belongs to a sample newer than `after_usec`.
+fn newer_sample(msg: &AutopilotIn, after_usec: u64) -> bool {
+    match msg {
+        AutopilotIn::State(s) => s.time_usec > after_usec,
+        AutopilotIn::Sensors(s) => time_usec(s.time_s) > after_usec,
+        _ => false,
+    }
 }
 
 impl FlightLoop<'_> {
@@ -160,7 +199,15 @@ impl FlightLoop<'_> {
         match msg {
             AutopilotIn::State(s) => {
                 self.computer.sim_state_heard(); // reliability: flight_computer/sim_watch.rs
-                return Some(s);
+                if self.rates == RateSource::State {
+                    return Some(s);
+                }
+                if let Some(merged) = self.with_gyro(s) {
+                    return Some(merged);
+                }
+                if self.pending.replace(s).is_some() {
+                    self.unmatched_state();
+                }
             }
             AutopilotIn::CommandAck { command, outcome } => {
                 if command == link::gcs::inject_failure_command_id() {
@@ -181,6 +228,20 @@ impl FlightLoop<'_> {
                 }
             }
             AutopilotIn::Sensors(s) => {
+                let t_usec = time_usec(s.time_s);
+                self.gyro = Some((t_usec, s));
+                let merged = match self.pending.take() {
+                    Some(p) if p.time_usec == t_usec => self.with_gyro(p),
+                    Some(p) if p.time_usec > t_usec => {
+                        self.pending = Some(p); // its gyro may still come
+                        None
+                    }
+                    Some(_) => {
+                        self.unmatched_state();
+                        None
+                    }
+                    None => None,
+                };
                 if let Some(u) = &mut self.ulog
                     && u.px4_topics_due()
                     && let Err(e) = u.sensors(&s)
@@ -188,10 +249,35 @@ impl FlightLoop<'_> {
                     eprintln!("autopilot: writing the flight ULog: {e}");
                     self.ulog = None;
                 }
+                if self.rates == RateSource::Gyro {
+                    return merged;
+                }
             }
             AutopilotIn::Heartbeat | AutopilotIn::Ignored => {}
         }
         None
+    }
+
+    /// `rates = "gyro"`: `s` with the rates of the gyro sample of the same `time_usec`, if it
+    /// has come.
+    fn with_gyro(&mut self, mut s: StateSample) -> Option<StateSample> {
+        match self.gyro {
+            Some((t, sensors)) if t == s.time_usec => {
+                s.state.rates_frd_rad_s = sensors.gyro_frd_rad_s;
+                Some(s)
+            }
+            _ => None,
+        }
+    }
+
+    /// A state sample was dropped because no gyro sample of its `time_usec` came.
+    fn unmatched_state(&mut self) {
+        self.unmatched += 1;
+        if self.unmatched == 1 {
+            eprintln!(
+                "autopilot: sim.rates = \"gyro\": a state sample came without a HIL_SENSOR of the same time_usec and was not flown (does the plant send HIL_SENSOR?)"
+            );
+        }
     }
 
     /// Ground-station requests (commands, setpoints, parameters, failure injections to
@@ -207,6 +293,7 @@ impl FlightLoop<'_> {
         t_usec: u64,
         sample: &StateSample,
         lockstep: bool,
+        send: bool,
     ) -> anyhow::Result<ActuatorCommand> {
         let step: ControlStep = self.computer.step(time_s(t_usec), &sample.state);
         let command = ActuatorCommand {
@@ -215,7 +302,9 @@ impl FlightLoop<'_> {
             armed: step.armed,
             lockstep,
         };
-        self.link.send_actuators(&command)?;
+        if send {
+            self.link.send_actuators(&command)?;
+        }
         if let Some(log) = &mut self.log {
             log.write(
                 &step,
@@ -280,6 +369,9 @@ impl FlightLoop<'_> {
         let mut last_rx = Instant::now();
         let mut last: Option<ActuatorCommand> = None;
         let mut reached_end = false;
+        // A newer sample was waiting as the last answer went out (module doc).
+        let mut plant_moved_on = false;
+        let mut first_poll = false;
         self.computer.fly_mission_on_sim_time(); // reliability: sim_watch.rs
         let ending = loop {
             // reliability (sim_watch.rs): a restarted plant (clock back) starts a new flight.
@@ -305,18 +397,36 @@ impl FlightLoop<'_> {
                             dt_usec
                         );
                     }
-                    last = Some(self.control(sample.time_usec, &sample, true)?);
-                    reached_end |= sample.time_usec >= end_usec;
+                    self.computer.lockstep_sample(sample.time_usec); // loss limit on sim time
+                    let send = !std::mem::take(&mut plant_moved_on);
+                    if !send {
+                        self.summary.answers_withheld += 1;
+                        if self.summary.answers_withheld <= MAX_REFUSALS_LOGGED.into() {
+                            eprintln!(
+                                "autopilot: the plant sent the sample after t = {} s before our answer to it: the answer to {} s is withheld so the plant flies each later answer on its own sample",
+                                time_s(last.map_or(0, |c| c.time_usec)),
+                                time_s(sample.time_usec)
+                            );
+                        }
+                    }
+                    last = Some(self.control(sample.time_usec, &sample, true, send)?);
+                    // Poll once at once: a newer sample already here did not wait for it.
+                    first_poll = true;
+                    // Within half a period: a plant whose clock sums dt in floating point
+                    // and truncates to µs (RotorPy) stamps t_N a microsecond early.
+                    reached_end |= sample.time_usec as f64 + 0.5 * dt_usec >= end_usec as f64;
                 }
             }
             // Wait for the next one.
             let next = loop {
+                let poll = std::mem::take(&mut first_poll);
                 if shutdown.requested() {
                     break Err(Ending::Signal);
                 }
                 self.forward_gcs_commands()?;
                 let wait = self.computer.sim_watch(&mut self.link, POLL_PERIOD)?; // reliability
-                match self.link.recv(Wait::For(wait)) {
+                let wait = if poll { Wait::Poll } else { Wait::For(wait) };
+                match self.link.recv(wait) {
                     Err(LinkError::Closed { .. }) => {
                         break Err(if reached_end {
                             Ending::Completed
@@ -325,6 +435,7 @@ impl FlightLoop<'_> {
                         });
                     }
                     Err(e) => return Err(e.into()),
+                    Ok(None) if poll => {}
                     Ok(None) => {
                         if reached_end && last_rx.elapsed() >= self.options.end_linger {
                             break Err(Ending::Completed);
@@ -335,6 +446,9 @@ impl FlightLoop<'_> {
                     }
                     Ok(Some(msg)) => {
                         last_rx = Instant::now();
+                        if poll && last.is_some_and(|c| newer_sample(&msg, c.time_usec)) {
+                            plant_moved_on = true;
+                        }
                         if let Some(s) = self.handle(msg) {
                             break Ok(s);
                         }
@@ -407,7 +521,7 @@ impl FlightLoop<'_> {
             self.computer.sim_watch(&mut self.link, Duration::ZERO)?; // reliability
             self.forward_gcs_commands()?;
             let t_usec = time_usec(k as f64 * dt_s);
-            self.control(t_usec, &latest, false)?;
+            self.control(t_usec, &latest, false, true)?;
             if Instant::now() > deadline + period {
                 self.summary.overruns += 1;
             }
@@ -485,6 +599,10 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         gcs,
         plant_stopping: false,
         refusals_logged: 0,
+        rates: scenario.rates,
+        gyro: None,
+        pending: None,
+        unmatched: 0,
         summary: Summary {
             ending: Ending::Completed,
             mode: if options.realtime {
@@ -505,6 +623,9 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
             failures_forwarded: 0,
             state_source: None,
             gcs_dropped: 0,
+            rates: scenario.rates.name(),
+            unmatched_states: 0,
+            answers_withheld: 0,
             cpu_s: None,
             period_error: None,
             wake_lateness: None,
@@ -539,6 +660,7 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         link::StateSource::HilStateQuaternion => "hil_state_quaternion",
     });
     s.gcs_dropped = flight.computer.gcs_dropped();
+    s.unmatched_states = flight.unmatched;
     if let Some(gcs) = flight.gcs.take() {
         eprintln!("autopilot: {}", link::gcs::summary_line(gcs.counters())); // reliability
         gcs.stop();

@@ -462,3 +462,39 @@ fn an_attitude_scenario_logs_no_position_loop() {
     let steps = fly_mission("paper", 0.1);
     assert!(steps.iter().all(|s| s.position.is_none()));
 }
+
+#[test]
+fn the_yaw_reference_is_taken_relative_to_the_heading_at_arming() {
+    // RotorPy's case: the plant starts facing east while the scenario starts (and references)
+    // yaw 0. The flight computer flies the scenario's file; the plant is the same scenario
+    // started at ψ = π/2.
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/rotorpy.toml");
+    let scenario = Scenario::load(&path).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let east = Scenario::from_toml_str(
+        &text.replace(
+            "h_m = 1.0               #",
+            "psi_rad = 1.5707963267948966\nh_m = 1.0 #",
+        ),
+        "rotorpy-east.toml",
+    )
+    .unwrap();
+    assert_eq!(east.initial.xi1[2], std::f64::consts::FRAC_PI_2);
+    let (params, _) = initial_params(&scenario, Law::Dobc);
+    let mut fc = FlightComputer::new(&scenario, scenario.rate_hz, params, Start::Mission, None);
+    let mut plant = east.build_plant();
+    let mut worst_yaw_err: f64 = 0.0;
+    for k in 0..=(1.5 / scenario.dt_s).round() as u64 {
+        let s = fc.step(k as f64 * scenario.dt_s, &plant.truth().state);
+        // ψd = 0 + (π/2 − 0): the heading at arming, not a 90° step to north.
+        assert_eq!(s.reference.pos[2], std::f64::consts::FRAC_PI_2, "step {k}");
+        worst_yaw_err = worst_yaw_err.max((s.state.xi1[2] - std::f64::consts::FRAC_PI_2).abs());
+        plant.step(scenario.dt_s, &s.status.force_n);
+    }
+    // Held (measured 0 to rounding: nothing disturbs yaw before the scenario's 2 s fault).
+    assert!(worst_yaw_err < 1e-6, "{worst_yaw_err}");
+    // A plant that starts where the scenario says gets the scenario's yaw reference exactly.
+    let steps = fly_mission("rotorpy", 0.1);
+    assert!(steps.iter().all(|s| s.reference.pos[2] == 0.0));
+}

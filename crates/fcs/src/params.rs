@@ -161,7 +161,7 @@ params! {
     FS_TILT_MAX: "rad", 0.1, 1.5, std::f32::consts::FRAC_PI_3, Float, true, "Failsafe: measured tilt acos(cos φ cos θ) beyond this triggers FS_ENV_ACT. Must exceed MPC_TILTMAX_AIR.";
     FS_ALT_MAX: "m", 1.0, 10000.0, 100.0, Float, true, "Failsafe: measured altitude above home beyond this triggers FS_ENV_ACT.";
     FS_ENV_ACT: "", 0.0, 2.0, 1.0, Enum(ENV_ACT), true, "Failsafe: action when the tilt or altitude envelope is exceeded (0 warn, 1 recover by holding level, 2 land).";
-    COM_SIM_LOSS_T: "s", 0.005, 10.0, 0.08, Float, true, "Sim link: no state from the plant for this long (as measured by the autopilot, wall clock) means the link is lost; arming is refused. 0.08 s so that, with a receive-timer tick of lateness, a silent plant is reported within 0.1 s.";
+    COM_SIM_LOSS_T: "s", 0.005, 10.0, 0.08, Float, true, "Sim link: no state from the plant for this long (as measured by the autopilot, wall clock; in lockstep divided by the plant's pace when it runs slower than real time) means the link is lost; arming is refused. 0.08 s so that, with a receive-timer tick of lateness, a silent plant is reported within 0.1 s.";
     COM_ARM_TILT_MAX: "rad", 0.01, 1.0, 0.35, Float, true, "Prearm: largest tilt at which arming is accepted.";
     COM_DISARM_LAND: "s", 0.0, 20.0, 1.0, Float, true, "Disarm this long after touchdown is detected in AUTO.LAND.";
     COM_DISARM_PRFLT: "s", 0.0, 300.0, 10.0, Float, true, "Disarm when armed on the ground without taking off for this long (0 = never).";

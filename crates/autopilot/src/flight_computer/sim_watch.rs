@@ -9,6 +9,11 @@
 //!   prearm check refuses to arm ("prearm: sim link lost") until samples flow again ("sim link
 //!   back after 2.3 s"). The callers block at most until the loss deadline, so detection is
 //!   late by one receive-timeout rounding at most (scheduler ticks, 4 ms).
+//! - **Slow lockstep plants.** In lockstep the silence is measured on the plant's clock: the wall
+//!   time without state, times the plant's measured pace (sim seconds per wall second over the
+//!   last [`PACE_WINDOW`], at most 1; [`FlightComputer::lockstep_sample`]). A plant at 0.3×
+//!   real time is lost after `COM_SIM_LOSS_T / 0.3` of wall time, one at or above real time
+//!   after `COM_SIM_LOSS_T` as in real time.
 //! - **Announcing while silent.** A restarted `udpin` plant only learns where to send from a
 //!   frame of ours: while the link is silent the autopilot sends a `HEARTBEAT` every
 //!   [`SILENT_ANNOUNCE_PERIOD`].
@@ -43,6 +48,10 @@ pub const RESTART_AFTER: Duration = Duration::from_millis(100);
 pub const SILENT_ANNOUNCE_PERIOD: Duration = Duration::from_millis(100);
 /// Sim-link drop reports (log and `STATUSTEXT`) come at most this often.
 pub const DROP_REPORT_PERIOD: Duration = Duration::from_secs(10);
+/// Lockstep: the plant's pace is measured over windows this long (wall clock).
+pub const PACE_WINDOW: Duration = Duration::from_secs(1);
+/// Lockstep: the slowest pace the loss limit is stretched for (a limit of 1000 × COM_SIM_LOSS_T).
+const PACE_MIN: f64 = 1e-3;
 /// The shortest wait [`FlightComputer::sim_watch`] hands out (the socket's timeout floor).
 const MIN_WAIT: Duration = Duration::from_millis(1);
 
@@ -68,6 +77,10 @@ pub(crate) struct SimWatch {
     reported: (u64, u64),
     /// The latest (dropped, refused) counts, for the telemetry snapshot.
     pub(crate) counts: (u64, u64),
+    /// Lockstep: the start of the current pace window (sim time [µs], wall clock).
+    pace_window: Option<(u64, Instant)>,
+    /// Lockstep: the plant's measured pace, sim s per wall s, in [PACE_MIN, 1]; 1 until measured.
+    pace: Option<f64>,
 }
 
 impl SimWatch {
@@ -102,9 +115,29 @@ impl FlightComputer {
         self.last_sample_at = Some(now);
     }
 
-    /// The silence limit, `COM_SIM_LOSS_T`.
+    /// The silence limit on the wall clock: `COM_SIM_LOSS_T`, divided in lockstep by the
+    /// plant's pace when it runs slower than real time.
     fn sim_loss_limit(&self) -> Duration {
-        Duration::from_secs_f64(self.params.f64(Param::COM_SIM_LOSS_T).max(0.0))
+        let pace = self.sim_watch.pace.unwrap_or(1.0);
+        Duration::from_secs_f64(self.params.f64(Param::COM_SIM_LOSS_T).max(0.0) / pace)
+    }
+
+    /// Lockstep: a new sample at sim time `time_usec` arrived; measures the plant's pace.
+    pub fn lockstep_sample(&mut self, time_usec: u64) {
+        let now = Instant::now();
+        match self.sim_watch.pace_window {
+            Some((t0, w0)) if time_usec >= t0 => {
+                let wall = now.saturating_duration_since(w0);
+                if wall >= PACE_WINDOW {
+                    let sim_s = (time_usec - t0) as f64 * 1e-6;
+                    let pace = (sim_s / wall.as_secs_f64()).clamp(PACE_MIN, 1.0);
+                    self.sim_watch.pace = Some(pace);
+                    self.sim_watch.pace_window = Some((time_usec, now));
+                }
+            }
+            // First sample, or the plant's clock went back (a restart): a new window.
+            _ => self.sim_watch.pace_window = Some((time_usec, now)),
+        }
     }
 
     /// Watches the sim link (call it whenever waiting for or between samples): reports a loss
