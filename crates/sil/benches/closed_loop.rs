@@ -6,6 +6,9 @@
 //!   step of the paper plant with the faults evaluated at the stage times.
 //! - its parts: the plant's RK4 step alone, and truth → paper state.
 //! - `paper run 25 s`: a whole 25 001-sample run with logging, as `sil batch` does it.
+//! - `sweep flight 25 s`: one flight of `campaigns/single-fault.toml` as `sil sweep` flies it
+//!   (no log; metrics summed as it flies; criteria judged), an unsaturated sample (3) and one
+//!   whose demand is outside the rotor limits on about half its steps (5).
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use dobc::kinematics::paper_state;
@@ -117,5 +120,36 @@ fn bench_paper_run(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_closed_loop, bench_paper_run);
+fn bench_sweep_flight(c: &mut Criterion) {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../campaigns/single-fault.toml");
+    let campaign = sil::sweep::campaign::Campaign::load(&path).expect("shipped campaign loads");
+    let mut group = c.benchmark_group("sweep flight 25 s");
+    group
+        .sample_size(20)
+        .measurement_time(Duration::from_secs(10));
+    for (label, index) in [("unsaturated, sample 3", 3), ("saturated, sample 5", 5)] {
+        let sampled = campaign.sample(index).expect("sample draws");
+        let scenario = Scenario::from_table(&sampled.table, &campaign.sample_origin(index))
+            .expect("sample is a valid scenario");
+        for law in [Law::Dobc, Law::Backstepping] {
+            group.bench_function(format!("{label}/{}", law.name()), |b| {
+                b.iter(|| {
+                    black_box(
+                        sil::sweep::runner::fly_and_judge(black_box(&scenario), law)
+                            .expect("flight is judged"),
+                    )
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(
+    benches,
+    bench_closed_loop,
+    bench_paper_run,
+    bench_sweep_flight
+);
 criterion_main!(benches);

@@ -322,26 +322,38 @@ fn observe(plant: &dyn Plant, sensors: &mut Sensors) -> (State, State) {
 /// Runs `closed_loop` for samples k = 0 … `steps` with the reference `reference(t_k)`, and
 /// returns the record. The wall time covers the loop and its logging.
 pub fn simulate(
-    mut closed_loop: ClosedLoop,
+    closed_loop: ClosedLoop,
     steps: u64,
-    mut reference: impl FnMut(f64) -> Reference,
+    reference: impl FnMut(f64) -> Reference,
 ) -> RunRecord {
     let law = closed_loop.controller().law();
     let mut samples = Vec::with_capacity(usize::try_from(steps).map_or(0, |n| n.saturating_add(1)));
+    let wall_s = simulate_with(closed_loop, steps, reference, |s| samples.push(*s));
+    RunRecord {
+        law,
+        samples,
+        wall_s,
+        position: Vec::new(),
+    }
+}
+
+/// [`simulate`] without a log: each sample goes to `sink` in time order, as it is flown.
+/// Returns the wall time of the loop [s].
+pub fn simulate_with(
+    mut closed_loop: ClosedLoop,
+    steps: u64,
+    mut reference: impl FnMut(f64) -> Reference,
+    mut sink: impl FnMut(&Sample),
+) -> f64 {
     let start = Instant::now();
     for k in 0..=steps {
         let r = reference(closed_loop.time_s());
-        samples.push(closed_loop.control(&r));
+        sink(&closed_loop.control(&r));
         if k < steps {
             closed_loop.advance();
         }
     }
-    RunRecord {
-        law,
-        samples,
-        wall_s: start.elapsed().as_secs_f64(),
-        position: Vec::new(),
-    }
+    start.elapsed().as_secs_f64()
 }
 
 /// Runs `closed_loop` for samples k = 0 … `steps` with φd, θd from `front` (the position loop)

@@ -24,21 +24,45 @@ pub struct Stats {
 
 impl Stats {
     fn of(values: impl Iterator<Item = f64>) -> Self {
-        let (mut n, mut sq, mut max) = (0usize, 0.0, 0.0f64);
-        for v in values {
-            n += 1;
-            sq += v * v;
-            max = max.max(v.abs());
-        }
-        if n == 0 {
-            Self {
+        let mut acc = StatsAcc::EMPTY;
+        values.for_each(|v| acc.push(v));
+        acc.stats()
+    }
+}
+
+/// The running sums behind one [`Stats`], added to one value at a time in sample order (the
+/// same arithmetic in the same order whether the values come from a log or from a flight).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct StatsAcc {
+    n: usize,
+    sq: f64,
+    max: f64,
+}
+
+impl StatsAcc {
+    const EMPTY: Self = Self {
+        n: 0,
+        sq: 0.0,
+        max: 0.0,
+    };
+
+    #[inline]
+    fn push(&mut self, v: f64) {
+        self.n += 1;
+        self.sq += v * v;
+        self.max = self.max.max(v.abs());
+    }
+
+    fn stats(&self) -> Stats {
+        if self.n == 0 {
+            Stats {
                 rms: f64::NAN,
                 max_abs: f64::NAN,
             }
         } else {
-            Self {
-                rms: (sq / n as f64).sqrt(),
-                max_abs: max,
+            Stats {
+                rms: (self.sq / self.n as f64).sqrt(),
+                max_abs: self.max,
             }
         }
     }
@@ -322,28 +346,141 @@ fn to_report_units(e: &Vec4) -> Vec4 {
     )
 }
 
-fn axis_stats<'a>(window: impl Iterator<Item = &'a Sample> + Clone) -> AxisStats {
-    let axis = |i: usize| {
-        Stats::of(
-            window
-                .clone()
-                .map(move |s| to_report_units(&s.tracking_error())[i]),
-        )
-    };
-    AxisStats {
-        phi_deg: axis(0),
-        theta_deg: axis(1),
-        psi_deg: axis(2),
-        h_m: axis(3),
-    }
+/// The RUN object's numbers computed one sample at a time, in sample order, so a flight can
+/// be judged without keeping its per-step log (what `sil sweep` does: ~11 MB less to write and
+/// read back per 25 s flight). [`run_metrics`] feeds a whole record through the same sums, so
+/// both give the same bits.
+#[derive(Debug, Clone)]
+pub struct RunAccumulator {
+    law: dobc::Law,
+    onset_s: f64,
+    /// Start of the final-2 s window.
+    final_from_s: f64,
+    /// Per window (pre-fault, post-fault) and axis: tracking error in report units.
+    tracking: [[StatsAcc; 4]; 2],
+    /// Per window and motor: ΔF − ΔF̂.
+    estimate: [[StatsAcc; 4]; 2],
+    final_sum: Vec4,
+    final_n: usize,
+    force: ForceRange,
+    saturated_steps: usize,
+    saturated_steps_per_motor: [usize; 4],
+    samples: usize,
 }
 
-fn estimate_stats<'a>(window: impl Iterator<Item = &'a Sample> + Clone) -> EstimateStats {
-    let per_motor = |i: usize| Stats::of(window.clone().map(move |s| s.estimate_error_n()[i]));
-    let stats = [0, 1, 2, 3].map(per_motor);
-    EstimateStats {
-        rms_n: stats.map(|s| s.rms),
-        max_abs_n: stats.map(|s| s.max_abs),
+impl RunAccumulator {
+    /// Sums for a run of `law` whose first fault starts at `fault_onset_s` (`None`: no fault),
+    /// whose last sample is at `t_end_s`, sampled every `dt_s`.
+    pub fn new(law: dobc::Law, fault_onset_s: Option<f64>, t_end_s: f64, dt_s: f64) -> Self {
+        Self {
+            law,
+            onset_s: fault_onset_s.unwrap_or(f64::INFINITY),
+            // Last 2 s, with half a period of slack so that t_k = k dt rounding cannot drop a
+            // sample.
+            final_from_s: t_end_s - 2.0 - 0.5 * dt_s,
+            tracking: [[StatsAcc::EMPTY; 4]; 2],
+            estimate: [[StatsAcc::EMPTY; 4]; 2],
+            final_sum: Vec4::zeros(),
+            final_n: 0,
+            force: ForceRange {
+                min: [f64::INFINITY; 4],
+                max: [f64::NEG_INFINITY; 4],
+            },
+            saturated_steps: 0,
+            saturated_steps_per_motor: [0; 4],
+            samples: 0,
+        }
+    }
+
+    /// Adds the next sample (samples must come in time order).
+    #[inline]
+    pub fn push(&mut self, s: &Sample) {
+        self.samples += 1;
+        let e = to_report_units(&s.tracking_error());
+        // A sample is pre-fault when t < onset, post-fault when t ≥ onset (a NaN time is in
+        // neither window, as the filters of the log-based computation had it).
+        let window = if s.t_s < self.onset_s {
+            Some(0)
+        } else if s.t_s >= self.onset_s {
+            Some(1)
+        } else {
+            None
+        };
+        if let Some(w) = window {
+            let de = s.estimate_error_n();
+            for i in 0..4 {
+                self.tracking[w][i].push(e[i]);
+                self.estimate[w][i].push(de[i]);
+            }
+        }
+        if s.t_s >= self.final_from_s {
+            self.final_sum += e;
+            self.final_n += 1;
+        }
+        for i in 0..4 {
+            self.force.min[i] = self.force.min[i].min(s.force_n[i]);
+            self.force.max[i] = self.force.max[i].max(s.force_n[i]);
+            self.saturated_steps_per_motor[i] += usize::from(s.saturated[i]);
+        }
+        self.saturated_steps += usize::from(s.any_saturated());
+    }
+
+    /// The RUN object of the samples pushed, with the loop's wall time `wall_s` (criteria
+    /// outcome empty, no position figures: see [`run_metrics`]).
+    pub fn finish(&self, wall_s: f64) -> RunMetrics {
+        let axes = |a: &[StatsAcc; 4]| AxisStats {
+            phi_deg: a[0].stats(),
+            theta_deg: a[1].stats(),
+            psi_deg: a[2].stats(),
+            h_m: a[3].stats(),
+        };
+        let estimate = |a: &[StatsAcc; 4]| {
+            let stats = a.map(|s| s.stats());
+            EstimateStats {
+                rms_n: stats.map(|s| s.rms),
+                max_abs_n: stats.map(|s| s.max_abs),
+            }
+        };
+        let mean = if self.final_n == 0 {
+            Vec4::repeat(f64::NAN)
+        } else {
+            self.final_sum / self.final_n as f64
+        };
+        RunMetrics {
+            law: self.law.name().to_string(),
+            samples: self.samples,
+            tracking: Tracking {
+                pre_fault: axes(&self.tracking[0]),
+                post_fault: axes(&self.tracking[1]),
+                final_2s_mean: AxisMean {
+                    phi_deg: mean[0],
+                    theta_deg: mean[1],
+                    psi_deg: mean[2],
+                    h_m: mean[3],
+                },
+            },
+            fault_estimate: FaultEstimate {
+                pre_fault: estimate(&self.estimate[0]),
+                post_fault: estimate(&self.estimate[1]),
+            },
+            force_n: self.force,
+            saturated_steps: self.saturated_steps,
+            saturated_steps_per_motor: self.saturated_steps_per_motor,
+            criteria: CriteriaOutcome {
+                passed: true,
+                checked: 0,
+                failures: Vec::new(),
+            },
+            perf: Perf {
+                wall_s,
+                steps_per_s: if wall_s > 0.0 {
+                    self.samples as f64 / wall_s
+                } else {
+                    0.0
+                },
+            },
+            position: None,
+        }
     }
 }
 
@@ -351,71 +488,25 @@ fn estimate_stats<'a>(window: impl Iterator<Item = &'a Sample> + Clone) -> Estim
 /// (`None`: no fault) and `dt_s` the sample period. The criteria outcome is left empty
 /// (passed, none checked): see [`evaluate_criteria`].
 pub fn run_metrics(record: &RunRecord, fault_onset_s: Option<f64>, dt_s: f64) -> RunMetrics {
-    let samples = &record.samples;
-    let onset = fault_onset_s.unwrap_or(f64::INFINITY);
-    let pre = samples.iter().filter(|s| s.t_s < onset);
-    let post = samples.iter().filter(|s| s.t_s >= onset);
+    let t_end = record.samples.last().map_or(0.0, |s| s.t_s);
+    let mut acc = RunAccumulator::new(record.law, fault_onset_s, t_end, dt_s);
+    record.samples.iter().for_each(|s| acc.push(s));
+    let mut m = acc.finish(record.wall_s);
+    m.perf.steps_per_s = record.steps_per_s();
+    m
+}
 
-    // Last 2 s, with half a period of slack so that t_k = k dt rounding cannot drop a sample.
-    let t_end = samples.last().map_or(0.0, |s| s.t_s);
-    let from = t_end - 2.0 - 0.5 * dt_s;
-    let (mut sum, mut n) = (Vec4::zeros(), 0usize);
-    for s in samples.iter().filter(|s| s.t_s >= from) {
-        sum += to_report_units(&s.tracking_error());
-        n += 1;
-    }
-    let mean = if n == 0 {
-        Vec4::repeat(f64::NAN)
-    } else {
-        sum / n as f64
-    };
-
-    let mut force = ForceRange {
-        min: [f64::INFINITY; 4],
-        max: [f64::NEG_INFINITY; 4],
-    };
-    let mut saturated_steps = 0;
-    let mut saturated_steps_per_motor = [0; 4];
-    for s in samples {
-        for (i, count) in saturated_steps_per_motor.iter_mut().enumerate() {
-            force.min[i] = force.min[i].min(s.force_n[i]);
-            force.max[i] = force.max[i].max(s.force_n[i]);
-            *count += usize::from(s.saturated[i]);
-        }
-        saturated_steps += usize::from(s.any_saturated());
-    }
-
-    RunMetrics {
-        law: record.law.name().to_string(),
-        samples: samples.len(),
-        tracking: Tracking {
-            pre_fault: axis_stats(pre.clone()),
-            post_fault: axis_stats(post.clone()),
-            final_2s_mean: AxisMean {
-                phi_deg: mean[0],
-                theta_deg: mean[1],
-                psi_deg: mean[2],
-                h_m: mean[3],
-            },
-        },
-        fault_estimate: FaultEstimate {
-            pre_fault: estimate_stats(pre),
-            post_fault: estimate_stats(post),
-        },
-        force_n: force,
-        saturated_steps,
-        saturated_steps_per_motor,
-        criteria: CriteriaOutcome {
-            passed: true,
-            checked: 0,
-            failures: Vec::new(),
-        },
-        perf: Perf {
-            wall_s: record.wall_s,
-            steps_per_s: record.steps_per_s(),
-        },
-        position: None,
-    }
+/// `m` with the criteria of `criteria` that apply to its controller evaluated, and its RUN
+/// object as it goes into `metrics.json`.
+pub fn judge(
+    mut m: RunMetrics,
+    law: dobc::Law,
+    criteria: &[Criterion],
+) -> serde_json::Result<(RunMetrics, Value)> {
+    let value = serde_json::to_value(&m)?;
+    m.criteria = evaluate_criteria(&value, law, criteria);
+    let value = serde_json::to_value(&m)?;
+    Ok((m, value))
 }
 
 /// The value at a dotted path in a JSON object: object keys by name, array elements by index

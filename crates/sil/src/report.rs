@@ -81,12 +81,9 @@ pub fn compute_report(scenario: &Scenario, runs: &[RunRecord]) -> anyhow::Result
             _ => None,
         };
         m.position = metrics::position_metrics(record, onset, waypoints);
-        let value = serde_json::to_value(&m).context("serialising run metrics")?;
-        m.criteria = metrics::evaluate_criteria(&value, record.law, &scenario.criteria);
-        runs_json.insert(
-            record.law.name().to_string(),
-            serde_json::to_value(&m).context("serialising run metrics")?,
-        );
+        let (m, value) =
+            metrics::judge(m, record.law, &scenario.criteria).context("serialising run metrics")?;
+        runs_json.insert(record.law.name().to_string(), value);
         run_metrics.push(m);
     }
     let failures: Vec<&CriterionFailure> = run_metrics

@@ -1,14 +1,16 @@
-//! One sample flown, both controllers, with `sil batch`'s own loop and report code
-//! ([`crate::closed_loop::run_in_process`], [`crate::report::compute_report`]); and many
+//! One sample flown, both controllers, with `sil batch`'s own loop and metrics
+//! ([`crate::closed_loop::simulate_with`] into a [`crate::metrics::RunAccumulator`], no
+//! per-step log; position-loop flights through [`crate::report::compute_report`]); and many
 //! samples on every core, in sample order out.
 
 use crate::batch::LAWS;
-use crate::closed_loop::run_in_process;
-use crate::metrics::lookup;
+use crate::closed_loop::{ClosedLoop, run_in_process, simulate_with};
+use crate::metrics::{RunAccumulator, judge, lookup};
 use crate::report::compute_report;
 use crate::sweep::campaign::Campaign;
 use crate::sweep::table::Row;
-use scenario::{METRIC_PATHS, Scenario};
+use dobc::Law;
+use scenario::{METRIC_PATHS, PositionFrontEnd, Scenario};
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
@@ -40,23 +42,18 @@ pub fn run_sample(campaign: &Campaign, index: u64) -> anyhow::Result<(Row, u64)>
     let mut pass = Vec::with_capacity(LAWS.len());
     let mut metrics = Vec::with_capacity(LAWS.len());
     for &law in &LAWS {
-        // One record at a time: the per-step log of a run is dropped once its metrics are out.
-        let record = run_in_process(&scenario, law);
-        let report = compute_report(&scenario, std::slice::from_ref(&record))?;
-        let json = report
-            .run_json(law)
-            .ok_or_else(|| anyhow::anyhow!("report without a {} run", law.name()))?;
+        let (passed, json) = fly_and_judge(&scenario, law)?;
         metrics.push(
             METRIC_PATHS
                 .iter()
                 .map(|p| {
-                    lookup(json, p)
+                    lookup(&json, p)
                         .and_then(serde_json::Value::as_f64)
                         .unwrap_or(f64::NAN)
                 })
                 .collect(),
         );
-        pass.push(report.passed());
+        pass.push(passed);
     }
     Ok((
         Row {
@@ -69,6 +66,101 @@ pub fn run_sample(campaign: &Campaign, index: u64) -> anyhow::Result<(Row, u64)>
         },
         steps_of(&scenario),
     ))
+}
+
+/// Flies `scenario` with `law` and returns whether its criteria passed and its RUN object, the
+/// same as `sil batch`'s report holds. An attitude-reference flight keeps no per-step log: its
+/// samples go straight into a [`RunAccumulator`] (the same sums, in the same order, as the
+/// report computes from a log). A position-loop flight, whose figures need the whole path, is
+/// logged and reported as `sil batch` does.
+pub fn fly_and_judge(scenario: &Scenario, law: Law) -> anyhow::Result<(bool, serde_json::Value)> {
+    if PositionFrontEnd::for_scenario(scenario).is_some() {
+        let record = run_in_process(scenario, law);
+        let report = compute_report(scenario, std::slice::from_ref(&record))?;
+        let json = report
+            .run_json(law)
+            .ok_or_else(|| anyhow::anyhow!("report without a {} run", law.name()))?;
+        return Ok((report.passed(), json.clone()));
+    }
+    let mut acc = RunAccumulator::new(
+        law,
+        scenario.fault_onset_s(),
+        scenario.time_of_step(scenario.steps),
+        scenario.dt_s,
+    );
+    let closed_loop = ClosedLoop::for_scenario(scenario, law);
+    let wall_s = if scenario.steps > REFERENCE_TABLE_MAX_STEPS {
+        let reference = &scenario.reference;
+        simulate_with(
+            closed_loop,
+            scenario.steps,
+            |t| reference.eval(t),
+            |s| acc.push(s),
+        )
+    } else {
+        REFERENCES.with_borrow_mut(|cache| {
+            let table = ReferenceTable::for_scenario(cache, scenario);
+            let mut k = 0;
+            simulate_with(
+                closed_loop,
+                scenario.steps,
+                |t| {
+                    // The loop asks for t_k = k dt, k = 0, 1, … in order, once each.
+                    debug_assert_eq!(t.to_bits(), scenario.time_of_step(k as u64).to_bits());
+                    let r = table[k];
+                    k += 1;
+                    r
+                },
+                |s| acc.push(s),
+            )
+        })
+    };
+    let (m, json) = judge(acc.finish(wall_s), law, &scenario.criteria)?;
+    Ok((m.criteria.passed, json))
+}
+
+/// Longest flight whose reference is tabulated (2.4 MB per worker for a 25 s flight at 1 kHz,
+/// at most ~19 MB); longer ones evaluate it at every step.
+const REFERENCE_TABLE_MAX_STEPS: u64 = 200_000;
+
+/// The reference ξ1d, ξ̇1d, ξ̈1d at every sample t_k = k dt of a flight, evaluated once and
+/// flown by both controllers and by every later sample with the same reference, period and
+/// length (every sample of a campaign that varies no reference key). Evaluating the paper's
+/// harmonics is ~1000 instructions a step, ~40 % of the core step; a table entry is a copy.
+/// The entries are the values [`scenario::Trajectory::eval`] gives at the same t_k, so the
+/// flight is the same to the bit.
+struct ReferenceTable {
+    reference: scenario::Trajectory,
+    dt_s: f64,
+    values: Vec<dobc::Reference>,
+}
+
+impl ReferenceTable {
+    /// The table of `scenario` in `cache`, rebuilt when it holds another reference.
+    fn for_scenario<'a>(cache: &'a mut Option<Self>, scenario: &Scenario) -> &'a [dobc::Reference] {
+        let n = usize::try_from(scenario.steps).map_or(usize::MAX, |n| n.saturating_add(1));
+        let fits = |t: &Self| {
+            t.values.len() == n
+                && t.dt_s.to_bits() == scenario.dt_s.to_bits()
+                && t.reference == scenario.reference
+        };
+        if !cache.as_ref().is_some_and(fits) {
+            *cache = Some(Self {
+                reference: scenario.reference.clone(),
+                dt_s: scenario.dt_s,
+                values: (0..=scenario.steps)
+                    .map(|k| scenario.reference.eval(scenario.time_of_step(k)))
+                    .collect(),
+            });
+        }
+        cache.as_ref().map_or(&[], |t| t.values.as_slice())
+    }
+}
+
+thread_local! {
+    /// Each worker's last reference table.
+    static REFERENCES: std::cell::RefCell<Option<ReferenceTable>> =
+        const { std::cell::RefCell::new(None) };
 }
 
 /// What [`run_range`] did.
