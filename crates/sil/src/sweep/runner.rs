@@ -240,3 +240,66 @@ pub fn run_range(
         None => Ok(outcome),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dobc::Vec4;
+
+    /// What `sil batch` reports for `scenario` flown by `law`: the logged flight and the full
+    /// report.
+    fn logged(scenario: &Scenario, law: Law) -> (bool, serde_json::Value) {
+        let record = run_in_process(scenario, law);
+        let report = compute_report(scenario, std::slice::from_ref(&record)).unwrap();
+        (report.passed(), report.run_json(law).unwrap().clone())
+    }
+
+    /// Every metric but the wall-clock ones, compared to the bit.
+    fn assert_same(streamed: &serde_json::Value, logged: &serde_json::Value, what: &str) {
+        for p in METRIC_PATHS {
+            let (a, b) = (lookup(streamed, p), lookup(logged, p));
+            let bits = |v: Option<&serde_json::Value>| v.and_then(|v| v.as_f64()).map(f64::to_bits);
+            assert_eq!(bits(a), bits(b), "{what}: {p}: {a:?} against {b:?}");
+        }
+        assert_eq!(streamed["criteria"], logged["criteria"], "{what}: criteria");
+        assert_eq!(
+            streamed["saturated_steps_per_motor"], logged["saturated_steps_per_motor"],
+            "{what}"
+        );
+    }
+
+    /// The worker's reference table is reused only for the same reference: flights alternating
+    /// between two references on one thread (the paper's, then a held one, then the paper's
+    /// again) each match the logged flight to the bit.
+    #[test]
+    fn streamed_flights_match_the_logged_report_to_the_bit_across_reference_changes() {
+        let paper = Scenario::paper();
+        let mut held = Scenario::paper();
+        held.reference = scenario::Trajectory::hold(Vec4::new(0.0, 0.0, 0.0, 1.0));
+        // 10 s flights keep the debug-build test fast; the paper's first fault (8 s) is inside
+        // them, so both windows have samples.
+        held.steps = 10_000;
+        let mut paper_short = paper.clone();
+        paper_short.steps = 10_000;
+        for (name, s) in [
+            ("paper", &paper_short),
+            ("held", &held),
+            ("paper again", &paper_short),
+        ] {
+            for law in LAWS {
+                let (passed, streamed) = fly_and_judge(s, law).unwrap();
+                let (logged_passed, logged_json) = logged(s, law);
+                assert_eq!(passed, logged_passed, "{name} {}", law.name());
+                assert_same(&streamed, &logged_json, &format!("{name} {}", law.name()));
+            }
+        }
+        // The two references differ where it shows: the held one does not track the paper's
+        // attitude commands, so the runs are not the same flight.
+        let (_, a) = fly_and_judge(&paper_short, Law::Dobc).unwrap();
+        let (_, b) = fly_and_judge(&held, Law::Dobc).unwrap();
+        assert_ne!(
+            lookup(&a, "tracking.pre_fault.phi_deg.max_abs"),
+            lookup(&b, "tracking.pre_fault.phi_deg.max_abs")
+        );
+    }
+}
