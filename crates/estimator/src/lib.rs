@@ -59,6 +59,11 @@ pub struct Config {
     pub vertical_omega_rad_s: f64,
     /// Horizontal position pull towards GPS \[1/s\].
     pub gps_position_gain_1_s: f64,
+    /// IMU samples averaged for the initial alignment (accelerometer, magnetometer, barometer):
+    /// one sample's noise would start the heading off by σ_mag / B_h (0.5° with noisy.toml's
+    /// magnetometer) and the altitude by σ_baro, both then decaying only as slowly as their
+    /// corrections; the mean of n samples divides them by √n.
+    pub align_samples: u32,
 }
 
 impl Default for Config {
@@ -73,6 +78,7 @@ impl Default for Config {
             gyro_bias_gain_1_s: 0.05,
             vertical_omega_rad_s: 2.0,
             gps_position_gain_1_s: 1.0,
+            align_samples: 200,
         }
     }
 }
@@ -114,6 +120,9 @@ impl Config {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(name);
             }
+        }
+        if self.align_samples == 0 {
+            return Err("align_samples");
         }
         let m = self.mag_field_ned_gauss;
         if !(m.iter().all(|v| v.is_finite()) && m.x.hypot(m.y) > 0.0) {
@@ -210,6 +219,8 @@ pub struct Estimator {
     last_force_ned_m_s2: Vector3<f64>,
     last_gps_s: Option<f64>,
     counters: Counters,
+    /// Sums of the alignment window: accelerometer, magnetometer, barometer, count.
+    align_sum: (Vector3<f64>, Vector3<f64>, f64, u32),
 }
 
 /// The attitude that maps the body-frame readings `accel_frd` (specific force at rest: −g along
@@ -233,9 +244,9 @@ pub fn align(
 }
 
 impl Estimator {
-    /// A filter with `config`, not yet aligned: the first IMU sample whose accelerometer reads
-    /// g within [`ALIGN_ACCEL_TOLERANCE`] sets the attitude ([`align`]), the barometer the
-    /// altitude, and the position and velocity start at zero until GPS says otherwise.
+    /// A filter with `config`, not yet aligned: the mean of the first
+    /// [`Config::align_samples`] IMU samples whose accelerometer reads g within
+    /// [`ALIGN_ACCEL_TOLERANCE`] sets the attitude ([`align`]) and the barometer the altitude, and the position and velocity start at zero until GPS says otherwise.
     ///
     /// # Panics
     /// If `config` fails [`Config::validate`]; validate user input before.
@@ -259,6 +270,7 @@ impl Estimator {
             last_force_ned_m_s2: Vector3::new(0.0, 0.0, -config.gravity_m_s2),
             last_gps_s: None,
             counters: Counters::default(),
+            align_sum: (Vector3::zeros(), Vector3::zeros(), 0.0, 0),
         }
     }
 
@@ -316,15 +328,32 @@ impl Estimator {
         let c = self.config;
         if !self.aligned {
             let f = s.accel_frd_m_s2.norm();
-            match align(&s.accel_frd_m_s2, &s.mag_frd_gauss, self.declination_rad) {
-                Some(q) if (f - c.gravity_m_s2).abs() <= ALIGN_ACCEL_TOLERANCE * c.gravity_m_s2 => {
+            if (f - c.gravity_m_s2).abs() > ALIGN_ACCEL_TOLERANCE * c.gravity_m_s2 {
+                self.counters.align_waits += 1;
+                return;
+            }
+            let sum = &mut self.align_sum;
+            sum.0 += s.accel_frd_m_s2;
+            sum.1 += s.mag_frd_gauss;
+            sum.2 += s.pressure_alt_m;
+            sum.3 += 1;
+            if sum.3 < c.align_samples {
+                return;
+            }
+            let n = f64::from(sum.3);
+            let (accel, mag, alt) = (sum.0 / n, sum.1 / n, sum.2 / n);
+            match align(&accel, &mag, self.declination_rad) {
+                Some(q) => {
                     self.attitude = q;
-                    self.position_ned_m.z = -s.pressure_alt_m;
+                    self.position_ned_m.z = -alt;
                     self.rates_frd_rad_s = s.gyro_frd_rad_s;
                     self.aligned = true;
                     self.last_imu_s = Some(s.time_s);
                 }
-                _ => self.counters.align_waits += 1,
+                None => {
+                    self.counters.align_waits += 1;
+                    self.align_sum = (Vector3::zeros(), Vector3::zeros(), 0.0, 0);
+                }
             }
             return;
         }

@@ -68,7 +68,10 @@ fn static_alignment_from_accel_and_mag_is_exact() {
 
 #[test]
 fn the_first_sample_at_rest_aligns_and_free_fall_waits() {
-    let mut e = Estimator::new(Config::default());
+    let mut e = Estimator::new(Config {
+        align_samples: 1,
+        ..Config::default()
+    });
     let q = UnitQuaternion::from_euler_angles(0.1, -0.1, 0.5);
     let mut falling = at_rest(0.0, &q, 3.0);
     falling.accel_frd_m_s2 = Vector3::zeros();
@@ -111,6 +114,7 @@ fn heading_error_decays_as_exp_minus_k_t() {
     let config = Config {
         heading_gain_1_s: 0.5,
         gyro_bias_gain_1_s: 0.0,
+        align_samples: 1,
         ..Config::default()
     };
     let mut e = Estimator::new(config);
@@ -153,6 +157,7 @@ fn gyro_bias_converges_with_the_double_pole_of_the_heading_loop() {
     let config = Config {
         heading_gain_1_s: k,
         gyro_bias_gain_1_s: k / 4.0,
+        align_samples: 1,
         ..Config::default()
     };
     let beta = 0.01;
@@ -191,7 +196,10 @@ fn vertical_filter_settles_on_the_accelerometer_bias_and_a_steady_climb() {
     let beta = 0.3;
     let climb = 1.0;
     let truth = UnitQuaternion::identity();
-    let mut e = Estimator::new(Config::default());
+    let mut e = Estimator::new(Config {
+        align_samples: 1,
+        ..Config::default()
+    });
     e.update_imu(&at_rest(0.0, &truth, 0.0));
     run(
         &mut e,
@@ -230,6 +238,7 @@ fn rate_output_is_a_first_order_low_pass_of_the_gyro() {
         heading_gain_1_s: 0.0,
         gyro_bias_gain_1_s: 0.0,
         tilt_omega_rad_s: 0.0,
+        align_samples: 1,
         ..Config::default()
     };
     let tau = 1.0 / (2.0 * std::f64::consts::PI * config.rate_cutoff_hz);
@@ -269,6 +278,7 @@ fn tilt_error_is_removed_by_the_gps_velocity() {
     let config = Config {
         heading_gain_1_s: 0.0,
         gyro_bias_gain_1_s: 0.0,
+        align_samples: 1,
         ..Config::default()
     };
     let truth = UnitQuaternion::identity();
@@ -302,7 +312,10 @@ fn tilt_error_is_removed_by_the_gps_velocity() {
 #[test]
 fn non_finite_samples_are_refused_and_counted() {
     let truth = UnitQuaternion::identity();
-    let mut e = Estimator::new(Config::default());
+    let mut e = Estimator::new(Config {
+        align_samples: 1,
+        ..Config::default()
+    });
     e.update_imu(&at_rest(0.0, &truth, 1.0));
     let before = e.state();
     let mut bad = at_rest(0.001, &truth, 1.0);
@@ -334,5 +347,33 @@ fn config_validation_names_the_field() {
         ..Config::default()
     };
     assert_eq!(bad.validate(), Err("mag_field_ned_gauss"));
+    let bad = Config {
+        align_samples: 0,
+        ..Config::default()
+    };
+    assert_eq!(bad.validate(), Err("align_samples"));
     assert_eq!(Config::default().validate(), Ok(()));
+}
+
+#[test]
+fn alignment_averages_the_configured_window() {
+    // The mean of n samples: samples alternating ±δ about the true readings align exactly.
+    let config = Config {
+        align_samples: 4,
+        ..Config::default()
+    };
+    let q = UnitQuaternion::from_euler_angles(0.05, -0.02, 1.2);
+    let mut e = Estimator::new(config);
+    for k in 0..4 {
+        let mut s = at_rest(f64::from(k) * DT, &q, 2.0);
+        let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+        s.mag_frd_gauss.y += sign * 0.01;
+        s.accel_frd_m_s2.x += sign * 0.1;
+        s.pressure_alt_m += sign * 0.2;
+        assert!(!e.aligned());
+        e.update_imu(&s);
+    }
+    assert!(e.aligned());
+    assert!(angle_between(&e.state().attitude, &q) < 1e-12);
+    assert!((e.state().position_ned_m.z + 2.0).abs() < 1e-12);
 }
