@@ -274,3 +274,99 @@ impl Sensors {
         out
     }
 }
+
+/// How the simulated GPS ([`Gps`]) corrupts the truth.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GpsNoise {
+    /// Exact position and velocity.
+    #[default]
+    Exact,
+    /// PX4 SITL's SIH GPS (`sensor_gps_sim`): first-order Gauss–Markov noise per axis, updated
+    /// at each fix, position x_{k+1} = 0.76 x_k + 0.016 w (down: 0.024 w), velocity
+    /// v_{k+1} = 0.54 v_k + 0.02 w (down: 0.024 w), w ~ N(0, 1); stationary standard deviations
+    /// 2.5 cm north/east, 3.7 cm down, 2.4 cm/s north/east, 2.9 cm/s down.
+    Px4Sih,
+}
+
+/// GPS fix rate \[Hz\]: PX4 SIH's `sensor_gps_sim` runs every 125 ms.
+pub const GPS_RATE_HZ: f64 = 8.0;
+
+/// PX4 SIH's Gauss–Markov position noise: the decay per fix and the drive standard deviations
+/// (north/east, down) \[m\].
+const GPS_POS_MARKOV: f64 = 0.76;
+const GPS_POS_DRIVE_M: [f64; 3] = [0.016, 0.016, 0.024];
+/// The same for the velocity \[m/s\].
+const GPS_VEL_MARKOV: f64 = 0.54;
+const GPS_VEL_DRIVE_M_S: [f64; 3] = [0.02, 0.02, 0.024];
+
+/// One GPS fix (the content of `HIL_GPS`), in the local NED frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GpsFix {
+    /// Sim time of the fix \[s\].
+    pub time_s: f64,
+    /// Position, NED \[m\].
+    pub position_ned_m: Vector3<f64>,
+    /// Velocity, NED \[m/s\].
+    pub velocity_ned_m_s: Vector3<f64>,
+}
+
+/// A seeded GPS receiver: a fix at every multiple of 1 / [`GPS_RATE_HZ`] (the first sample at
+/// or after it), with the noise of [`GpsNoise`] drawn from its own stream (2) of the scenario's
+/// ChaCha8 seed, so it never changes the `HIL_SENSOR` or state-estimate sequences.
+#[derive(Debug, Clone)]
+pub struct Gps {
+    noise: GpsNoise,
+    rng: ChaCha8Rng,
+    pos_noise_m: Vector3<f64>,
+    vel_noise_m_s: Vector3<f64>,
+    /// Index of the last fix period served.
+    last_fix: Option<i64>,
+}
+
+impl Gps {
+    /// A receiver with `noise`, seeded with `seed`.
+    pub fn new(noise: GpsNoise, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(2);
+        Self {
+            noise,
+            rng,
+            pos_noise_m: Vector3::zeros(),
+            vel_noise_m_s: Vector3::zeros(),
+            last_fix: None,
+        }
+    }
+
+    /// The noise model.
+    pub fn noise(&self) -> GpsNoise {
+        self.noise
+    }
+
+    /// A fix of `truth` when a new fix period has begun at `truth.time_s` (8 Hz), else `None`.
+    /// Call at every sample; repeated calls in the same period return `None`.
+    pub fn sample_if_due(&mut self, truth: &Truth) -> Option<GpsFix> {
+        let t = truth.time_s;
+        if !t.is_finite() {
+            return None;
+        }
+        // A tolerance of 1e-6 periods so that t = k / 8 computed as k · dt counts as period k.
+        let period = (t * GPS_RATE_HZ + 1e-6).floor() as i64;
+        if self.last_fix.is_some_and(|last| period <= last) {
+            return None;
+        }
+        self.last_fix = Some(period);
+        if self.noise == GpsNoise::Px4Sih {
+            for i in 0..3 {
+                let wp = gauss(&mut self.rng, GPS_POS_DRIVE_M[i]);
+                self.pos_noise_m[i] = GPS_POS_MARKOV * self.pos_noise_m[i] + wp;
+                let wv = gauss(&mut self.rng, GPS_VEL_DRIVE_M_S[i]);
+                self.vel_noise_m_s[i] = GPS_VEL_MARKOV * self.vel_noise_m_s[i] + wv;
+            }
+        }
+        Some(GpsFix {
+            time_s: t,
+            position_ned_m: truth.state.position_ned_m + self.pos_noise_m,
+            velocity_ned_m_s: truth.state.velocity_ned_m_s + self.vel_noise_m_s,
+        })
+    }
+}
