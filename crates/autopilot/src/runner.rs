@@ -30,7 +30,7 @@ use link::{
     ActuatorCommand, AutopilotIn, AutopilotLink, Endpoint, GeoOrigin, LinkError, StateSample, Wait,
 };
 use rt::{Histogram, Percentiles, Shutdown};
-use scenario::Scenario;
+use scenario::{OnboardEstimator, Scenario};
 use std::fs::File;
 use std::time::{Duration, Instant};
 
@@ -152,15 +152,26 @@ struct FlightLoop<'a> {
     plant_stopping: bool,
     refusals_logged: u32,
     summary: Summary,
+    /// `sim.state = "estimator"`: the filter fed `HIL_SENSOR` and `HIL_GPS`; its estimate
+    /// replaces the state message's content (the message still paces the loop).
+    onboard: Option<OnboardEstimator>,
 }
 
 impl FlightLoop<'_> {
     /// Handles one message; returns the state sample if it was one.
     fn handle(&mut self, msg: AutopilotIn) -> Option<StateSample> {
         match msg {
-            AutopilotIn::State(s) => {
+            AutopilotIn::State(mut s) => {
                 self.computer.sim_state_heard(); // reliability: flight_computer/sim_watch.rs
+                if let Some(o) = &self.onboard {
+                    s.state = o.state();
+                }
                 return Some(s);
+            }
+            AutopilotIn::Gps(g) => {
+                if let Some(o) = &mut self.onboard {
+                    o.gps(&g);
+                }
             }
             AutopilotIn::CommandAck { command, outcome } => {
                 if command == link::gcs::inject_failure_command_id() {
@@ -181,6 +192,9 @@ impl FlightLoop<'_> {
                 }
             }
             AutopilotIn::Sensors(s) => {
+                if let Some(o) = &mut self.onboard {
+                    o.sensors(&s);
+                }
                 if let Some(u) = &mut self.ulog
                     && u.px4_topics_due()
                     && let Err(e) = u.sensors(&s)
@@ -485,6 +499,7 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         gcs,
         plant_stopping: false,
         refusals_logged: 0,
+        onboard: OnboardEstimator::for_scenario(scenario),
         summary: Summary {
             ending: Ending::Completed,
             mode: if options.realtime {

@@ -12,6 +12,8 @@
 //!   [`GeoOrigin`] (flat earth), velocities NED [cm/s] as integers.
 //! - `HIL_SENSOR`: accelerometer [m/s²], gyro [rad/s], magnetometer [gauss], pressure [hPa],
 //!   pressure altitude [m], temperature [°C], all FRD.
+//! - `HIL_GPS`: position from lat/lon [degE7] and alt [mm] relative to a [`GeoOrigin`] (flat
+//!   earth), velocity NED [cm/s] as integers, `fix_type` 3 (a fix with less than 3 is refused).
 //! - `HIL_ACTUATOR_CONTROLS`: `controls[i]` the normalised command of motor i+1 in [0, 1]
 //!   (values in [−1, 1] are accepted, as MAVLink allows), `mode` with
 //!   `MAV_MODE_FLAG_SAFETY_ARMED` when armed, `flags` bit 0 in lockstep, `time_usec` the
@@ -27,13 +29,13 @@ use crate::frame::Frame;
 use crate::transport::{BlockingLink, LinkStats, Wait};
 use dobc::kinematics::RigidState;
 use mavlink::dialects::common::{
-    COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, HIL_ACTUATOR_CONTROLS_DATA,
+    COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, HIL_ACTUATOR_CONTROLS_DATA, HIL_GPS_DATA,
     HIL_SENSOR_DATA, HIL_STATE_QUATERNION_DATA, HilActuatorControlsFlags, HilSensorUpdatedFlags,
     MavAutopilot, MavCmd, MavEstimatorType, MavFrame, MavMessage, MavModeFlag, MavResult, MavState,
     MavType, ODOMETRY_DATA,
 };
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-use plant::sensors::SensorSample;
+use plant::sensors::{GpsFix, SensorSample};
 use plant::{FaultEvent, FaultKind, FaultSchedule};
 use std::time::Duration;
 
@@ -376,6 +378,59 @@ pub fn decode_hil_sensor(d: &HIL_SENSOR_DATA) -> Result<SensorSample, CodecError
         abs_pressure_hpa: finite(M, "abs_pressure", d.abs_pressure)?,
         pressure_alt_m: finite(M, "pressure_alt", d.pressure_alt)?,
         temperature_degc: finite(M, "temperature", d.temperature)?,
+    })
+}
+
+/// `HIL_GPS` carrying `fix` at `time_usec`, its position relative to `origin`: a 3D fix with
+/// PX4 SIH's reported accuracy (HDOP 0.7, VDOP 1.1, 10 satellites).
+pub fn encode_hil_gps(time_usec: u64, fix: &GpsFix, origin: &GeoOrigin) -> MavMessage {
+    let (lat, lon, alt) = origin.from_ned_m(&fix.position_ned_m);
+    let v = fix.velocity_ned_m_s * 100.0;
+    let ground_cm_s = v.x.hypot(v.y);
+    let cog_cdeg = v.y.atan2(v.x).to_degrees().rem_euclid(360.0) * 100.0;
+    MavMessage::HIL_GPS(HIL_GPS_DATA {
+        time_usec,
+        lat,
+        lon,
+        alt,
+        eph: 70,
+        epv: 110,
+        vel: if ground_cm_s.is_finite() {
+            ground_cm_s.round().clamp(0.0, f64::from(u16::MAX - 1)) as u16
+        } else {
+            u16::MAX
+        },
+        vn: sat_i16(v.x),
+        ve: sat_i16(v.y),
+        vd: sat_i16(v.z),
+        cog: if cog_cdeg.is_finite() {
+            (cog_cdeg.round() as u16).min(35_999)
+        } else {
+            u16::MAX
+        },
+        fix_type: 3,
+        satellites_visible: 10,
+        id: 0,
+        yaw: 0,
+    })
+}
+
+/// The fix in a `HIL_GPS` message, in the NED frame around `origin`. Refused without a 3D fix
+/// (`fix_type` < 3): the estimator must not be pulled towards a position the receiver itself
+/// does not trust.
+pub fn decode_hil_gps(d: &HIL_GPS_DATA, origin: &GeoOrigin) -> Result<GpsFix, CodecError> {
+    if d.fix_type < 3 {
+        return Err(CodecError::OutOfRange {
+            message: "HIL_GPS",
+            field: "fix_type",
+            value: f64::from(d.fix_type),
+            range: "3 ..= 8 (a 3D fix)",
+        });
+    }
+    Ok(GpsFix {
+        time_s: time_s(d.time_usec),
+        position_ned_m: origin.to_ned_m(d.lat, d.lon, d.alt),
+        velocity_ned_m_s: Vector3::new(f64::from(d.vn), f64::from(d.ve), f64::from(d.vd)) / 100.0,
     })
 }
 
@@ -829,7 +884,23 @@ impl PlantLink {
         state: &RigidState,
         sensors: &SensorSample,
     ) -> Result<bool, LinkError> {
+        self.send_sample_with_gps(time_usec, state, sensors, None)
+    }
+
+    /// Sends one step's sample, `HIL_SENSOR`, then `HIL_GPS` when a fix is due (its position
+    /// around [`GeoOrigin::PX4_SITL_HOME`]), then `ODOMETRY`, in one datagram.
+    pub fn send_sample_with_gps(
+        &mut self,
+        time_usec: u64,
+        state: &RigidState,
+        sensors: &SensorSample,
+        gps: Option<&GpsFix>,
+    ) -> Result<bool, LinkError> {
         self.link.queue(&encode_hil_sensor(time_usec, sensors));
+        if let Some(fix) = gps {
+            self.link
+                .queue(&encode_hil_gps(time_usec, fix, &GeoOrigin::PX4_SITL_HOME));
+        }
         self.link.queue(&encode_odometry(time_usec, state));
         self.link.flush()
     }
@@ -906,6 +977,8 @@ pub enum AutopilotIn {
     State(StateSample),
     /// A `HIL_SENSOR` sample.
     Sensors(SensorSample),
+    /// A `HIL_GPS` fix, NED around the link's [`GeoOrigin`].
+    Gps(GpsFix),
     /// The plant's answer to a forwarded command.
     CommandAck {
         /// MAVLink command id.
@@ -1031,6 +1104,18 @@ impl AutopilotLink {
                 Ok(s) => AutopilotIn::Sensors(s),
                 Err(e) => AutopilotIn::Refused(e),
             },
+            MavMessage::HIL_GPS(d) => {
+                // Without a configured origin the first fix (or state message) sets it.
+                let origin = *self.origin.get_or_insert(GeoOrigin {
+                    lat_e7: d.lat,
+                    lon_e7: d.lon,
+                    alt_mm: d.alt,
+                });
+                match decode_hil_gps(&d, &origin) {
+                    Ok(g) => AutopilotIn::Gps(g),
+                    Err(e) => AutopilotIn::Refused(e),
+                }
+            }
             MavMessage::COMMAND_ACK(d) => AutopilotIn::CommandAck {
                 command: d.command as u16,
                 outcome: CommandOutcome::from_result(d.result),
@@ -1069,6 +1154,35 @@ mod tests {
     fn unwrap_odometry(m: MavMessage) -> ODOMETRY_DATA {
         let MavMessage::ODOMETRY(d) = m else { panic!() };
         d
+    }
+
+    #[test]
+    fn hil_gps_round_trips_to_its_integer_resolution() {
+        let origin = GeoOrigin::PX4_SITL_HOME;
+        let fix = GpsFix {
+            time_s: 1.25,
+            position_ned_m: Vector3::new(12.345, -6.789, -4.321),
+            velocity_ned_m_s: Vector3::new(1.234, -0.456, 0.078),
+        };
+        let MavMessage::HIL_GPS(d) = encode_hil_gps(time_usec(fix.time_s), &fix, &origin) else {
+            panic!()
+        };
+        assert_eq!(d.fix_type, 3);
+        let back = decode_hil_gps(&d, &origin).unwrap();
+        assert_eq!(back.time_s, 1.25);
+        // degE7 is 1.1 cm of latitude (0.75 cm of longitude here): half of it after rounding;
+        // altitude to the mm; velocities to the cm/s.
+        assert!((back.position_ned_m - fix.position_ned_m).xy().amax() < 0.006);
+        assert!((back.position_ned_m.z - fix.position_ned_m.z).abs() <= 0.0005 + 1e-9);
+        assert!((back.velocity_ned_m_s - fix.velocity_ned_m_s).amax() <= 0.005 + 1e-9);
+        let no_fix = HIL_GPS_DATA { fix_type: 2, ..d };
+        assert!(matches!(
+            decode_hil_gps(&no_fix, &origin),
+            Err(CodecError::OutOfRange {
+                field: "fix_type",
+                ..
+            })
+        ));
     }
 
     #[test]

@@ -104,6 +104,8 @@ struct Sim<'a> {
     scenario: &'a Scenario,
     plant: Box<dyn Plant + Send>,
     sensors: Sensors,
+    /// HIL_GPS at 8 Hz (PX4 SIH), its own seeded stream.
+    gps: plant::sensors::Gps,
     link: PlantLink,
     log: Option<TruthLog<File>>,
     ulog: Option<TruthUlog<File>>,
@@ -187,8 +189,11 @@ impl Sim<'_> {
         time_usec: u64,
         observed: &dobc::kinematics::RigidState,
         sensors: &plant::sensors::SensorSample,
+        gps: Option<&plant::sensors::GpsFix>,
     ) -> anyhow::Result<bool> {
-        Ok(self.link.send_sample(time_usec, observed, sensors)?)
+        Ok(self
+            .link
+            .send_sample_with_gps(time_usec, observed, sensors, gps)?)
     }
 }
 
@@ -250,6 +255,7 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         scenario,
         plant: scenario.build_plant(),
         sensors: Sensors::new(scenario.noise, scenario.seed),
+        gps: plant::sensors::Gps::new(scenario.gps_noise, scenario.seed),
         link,
         log,
         summary: Summary {
@@ -331,6 +337,7 @@ fn lockstep(
         let truth = sim.plant.truth();
         let observed = sim.sensors.observe_state(&truth.state);
         let sensor_sample = sim.sensors.sample(&truth);
+        let gps_fix = sim.gps.sample_if_due(&truth);
         if options.speed > 0.0 {
             // Pacing a lockstep needs the average rate, not each step's instant: the deadlines
             // are absolute, so a late wake-up (timer slack, ~50 µs) does not accumulate, and the
@@ -341,7 +348,7 @@ fn lockstep(
                 Duration::ZERO,
             );
         }
-        sim.send_sample(time_usec, &observed, &sensor_sample)?;
+        sim.send_sample(time_usec, &observed, &sensor_sample, gps_fix.as_ref())?;
         let mut sent_at = Instant::now();
         let answer = loop {
             if shutdown.requested() {
@@ -363,7 +370,7 @@ fn lockstep(
                         );
                         return Ok(Ending::PeerLost);
                     }
-                    sim.send_sample(time_usec, &observed, &sensor_sample)?;
+                    sim.send_sample(time_usec, &observed, &sensor_sample, gps_fix.as_ref())?;
                     sim.summary.resends += 1;
                     sent_at = Instant::now();
                 }
@@ -430,7 +437,13 @@ fn realtime(
         let truth = sim.plant.truth();
         let observed = sim.sensors.observe_state(&truth.state);
         let sensor_sample = sim.sensors.sample(&truth);
-        sim.send_sample(link::sim::time_usec(t_s), &observed, &sensor_sample)?;
+        let gps_fix = sim.gps.sample_if_due(&truth);
+        sim.send_sample(
+            link::sim::time_usec(t_s),
+            &observed,
+            &sensor_sample,
+            gps_fix.as_ref(),
+        )?;
         sim.write_row(t_s, &held, armed)?;
         if options.steps.is_some_and(|n| k >= n) {
             sim.summary.step_lateness = Some(lateness.percentiles());

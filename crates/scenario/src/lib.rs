@@ -15,6 +15,7 @@
 //! allocate.
 
 mod error;
+mod onboard;
 mod overrides;
 mod position_front;
 mod raw;
@@ -22,6 +23,7 @@ mod trajectory;
 mod validate;
 
 pub use error::{Location, Problem, ScenarioError};
+pub use onboard::OnboardEstimator;
 pub use overrides::{OverrideError, get_key, set_key};
 pub use position_front::{PositionFrontEnd, PositionSample};
 pub use trajectory::{
@@ -281,6 +283,34 @@ pub struct Scenario {
     /// Complete-loss recovery (`[recovery]`): when the fault detector isolates a rotor that has
     /// lost (nearly) all its thrust, fly the relaxed hover on the other three. `None`: never.
     pub recovery: Option<dobc::recovery::RecoveryGains>,
+    /// Where the controller's state comes from (`sim.state`): the plant's state message, or
+    /// the onboard estimator on `HIL_SENSOR` + `HIL_GPS`.
+    pub state_source: StateSource,
+    /// The estimator's tuning (`[estimator]`; defaults when absent).
+    pub estimator: estimator::Config,
+    /// The GPS noise model (`noise.gps`; exact without `[noise]`).
+    pub gps_noise: plant::sensors::GpsNoise,
+}
+
+/// Where the controller's state comes from (`sim.state`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StateSource {
+    /// The plant's full-state message (`ODOMETRY` / `HIL_STATE_QUATERNION`; in process, the
+    /// truth through the scenario's state noise).
+    #[default]
+    Odometry,
+    /// The onboard estimator (`estimator` crate) on `HIL_SENSOR` and `HIL_GPS`.
+    Estimator,
+}
+
+impl StateSource {
+    /// The scenario-file name.
+    pub fn name(self) -> &'static str {
+        match self {
+            StateSource::Odometry => "odometry",
+            StateSource::Estimator => "estimator",
+        }
+    }
 }
 
 impl Scenario {

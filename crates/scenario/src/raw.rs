@@ -23,6 +23,7 @@ pub(crate) struct RawScenario {
     pub noise: Option<RawNoise>,
     pub criteria: Option<Vec<RawCriterion>>,
     pub recovery: Option<RawRecovery>,
+    pub estimator: Option<RawEstimator>,
 }
 
 #[derive(Debug, Clone, Copy, Deserialize)]
@@ -146,6 +147,33 @@ pub(crate) enum RawAllocation {
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawSim {
     pub duration_s: f64,
+    pub state: Option<RawStateSource>,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum RawStateSource {
+    Odometry,
+    Estimator,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum RawGpsNoise {
+    Exact,
+    Px4Sih,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawEstimator {
+    pub rate_cutoff_hz: Option<f64>,
+    pub heading_gain_1_s: Option<f64>,
+    pub tilt_omega_rad_s: Option<f64>,
+    pub tilt_damping: Option<f64>,
+    pub gyro_bias_gain_1_s: Option<f64>,
+    pub vertical_omega_rad_s: Option<f64>,
+    pub gps_position_gain_1_s: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -259,6 +287,7 @@ pub(crate) struct RawNoise {
     pub rate_std_rad_s: Option<f64>,
     pub altitude_std_m: Option<f64>,
     pub climb_rate_std_m_s: Option<f64>,
+    pub gps: Option<RawGpsNoise>,
 }
 
 #[derive(Debug, Clone, Copy, Deserialize)]

@@ -6,7 +6,7 @@ use crate::raw::*;
 use crate::trajectory::{Harmonic, HorizontalTrajectory, SmoothStep, Term, Trajectory};
 use crate::{
     Criterion, DEFAULT_LEG_ACCEL_MAX_M_S2, Horizontal, MAX_GAIN_DT, MAX_TILT_RAD, METRIC_PATHS,
-    OutputMapping, PlantKind, PositionControl, RATE_HZ_RANGE, Scenario,
+    OutputMapping, PlantKind, PositionControl, RATE_HZ_RANGE, Scenario, StateSource,
 };
 use dobc::{Allocation, Gains, Law, Model, State, Vec4, Vehicle, VehicleError};
 use nalgebra::Vector3;
@@ -191,6 +191,12 @@ fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
     let plant_vehicle_raw = raw.plant.as_ref().and_then(|p| p.vehicle.as_ref());
     let plant_model = plant_model(ctx, &model, plant_vehicle_raw)?;
     let plant = plant(ctx, raw.plant)?;
+    let state_source = state_source(ctx, raw.sim.as_ref(), &plant)?;
+    let estimator = estimator_config(ctx, raw.estimator, vehicle.gravity_m_s2)?;
+    let gps_noise = match raw.noise.as_ref().and_then(|n| n.gps) {
+        None | Some(RawGpsNoise::Exact) => plant::sensors::GpsNoise::Exact,
+        Some(RawGpsNoise::Px4Sih) => plant::sensors::GpsNoise::Px4Sih,
+    };
     let (duration_s, steps) = sim(ctx, raw.sim, rate_hz)?;
     let initial = initial(ctx, raw.initial, &plant)?;
     let (reference, horizontal_terms) = reference(ctx, raw.reference, raw.waypoint.is_some())?;
@@ -231,6 +237,69 @@ fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
         output,
         criteria,
         recovery,
+        state_source,
+        estimator,
+        gps_noise,
+    })
+}
+
+/// `sim.state`: `"odometry"` (default) or `"estimator"`; the estimator needs a plant whose
+/// accelerometer and GPS agree with its attitude (the rigid body): the paper plant moves in
+/// φ, θ, ψ, h only, so a tilted thrust never accelerates it sideways and no velocity-aided
+/// estimator can read its tilt.
+fn state_source(ctx: &Ctx<'_>, raw: Option<&RawSim>, plant: &PlantKind) -> Result<StateSource> {
+    match raw.and_then(|s| s.state) {
+        None | Some(RawStateSource::Odometry) => Ok(StateSource::Odometry),
+        Some(RawStateSource::Estimator) => match plant {
+            PlantKind::RigidBody(_) => Ok(StateSource::Estimator),
+            PlantKind::Paper => Err(ctx.err(
+                "sim.state",
+                Problem::Invalid,
+                "\"estimator\" needs plant.model = \"rigid_body\": the paper plant moves in \
+                 φ, θ, ψ, h only, so its accelerometer and GPS cannot show its tilt",
+            )),
+        },
+    }
+}
+
+/// `[estimator]`: the filter's tuning, each key defaulting to `estimator::Config::default()`.
+fn estimator_config(
+    ctx: &Ctx<'_>,
+    raw: Option<RawEstimator>,
+    gravity_m_s2: f64,
+) -> Result<estimator::Config> {
+    let d = estimator::Config {
+        gravity_m_s2,
+        mag_field_ned_gauss: plant::sensors::MAG_FIELD_NED_GAUSS,
+        ..estimator::Config::default()
+    };
+    let Some(e) = raw else {
+        return Ok(d);
+    };
+    let key = |name: &str| format!("estimator.{name}");
+    let pos = |name: &str, v: Option<f64>, dflt: f64| ctx.positive(&key(name), v.unwrap_or(dflt));
+    let nonneg = |name: &str, v: Option<f64>, dflt: f64| ctx.nonneg(&key(name), v.unwrap_or(dflt));
+    Ok(estimator::Config {
+        rate_cutoff_hz: pos("rate_cutoff_hz", e.rate_cutoff_hz, d.rate_cutoff_hz)?,
+        heading_gain_1_s: nonneg("heading_gain_1_s", e.heading_gain_1_s, d.heading_gain_1_s)?,
+        tilt_omega_rad_s: nonneg("tilt_omega_rad_s", e.tilt_omega_rad_s, d.tilt_omega_rad_s)?,
+        tilt_damping: nonneg("tilt_damping", e.tilt_damping, d.tilt_damping)?,
+        gyro_bias_gain_1_s: nonneg(
+            "gyro_bias_gain_1_s",
+            e.gyro_bias_gain_1_s,
+            d.gyro_bias_gain_1_s,
+        )?,
+        vertical_omega_rad_s: pos(
+            "vertical_omega_rad_s",
+            e.vertical_omega_rad_s,
+            d.vertical_omega_rad_s,
+        )?,
+        gps_position_gain_1_s: nonneg(
+            "gps_position_gain_1_s",
+            e.gps_position_gain_1_s,
+            d.gps_position_gain_1_s,
+        )?,
+        ..d
     })
 }
 

@@ -14,6 +14,12 @@
 //! replace the first two axes of the reference before the same [`ClosedLoop::control`]. The scenario's state noise has no horizontal terms, so the loop sees
 //! the true horizontal state.
 //!
+//! A scenario with `sim.state = "estimator"` flies on the onboard estimator instead
+//! ([`ClosedLoop::with_estimator`]): at each sample the plant's simulated `HIL_SENSOR` reading
+//! (`Sensors::sample`, the stream plant-sim sends) and, at 8 Hz, its GPS fix go through
+//! `scenario::OnboardEstimator` (the filter the autopilot runs), whose estimate is the state
+//! the controller and the position loop see.
+//!
 //! No heap allocation per step: the sample log is reserved up front (tested in
 //! `tests/no_allocation_in_step.rs`).
 
@@ -23,8 +29,8 @@ use dobc::recovery::{Recovery, RecoveryGains, RecoveryTarget, YawDrag};
 use dobc::{Dobc, Gains, Law, Model, Reference, State};
 use fcs::detector::{DetectorParams, FaultDetector};
 use plant::Plant;
-use plant::sensors::Sensors;
-use scenario::{PositionFrontEnd, Scenario};
+use plant::sensors::{Gps, Sensors};
+use scenario::{OnboardEstimator, PositionFrontEnd, Scenario};
 use std::time::Instant;
 
 /// A plant, the sensors the controller looks through, and the controller, stepped in lockstep
@@ -43,6 +49,32 @@ pub struct ClosedLoop {
     seen_state: State,
     /// Complete-loss recovery, when the scenario asks for it.
     recovery: Option<RecoveryHook>,
+    /// `sim.state = "estimator"`: the GPS and the onboard estimator the controller sees
+    /// through (the scenario's state noise is then unused), and its latest estimate.
+    onboard: Option<Onboard>,
+}
+
+/// The sensors-to-state path of an estimator scenario: the same `HIL_SENSOR` stream as
+/// plant-sim sends (`Sensors::sample`), the GPS at 8 Hz, and the filter.
+#[derive(Debug, Clone)]
+struct Onboard {
+    gps: Gps,
+    filter: OnboardEstimator,
+    seen: dobc::kinematics::RigidState,
+}
+
+impl Onboard {
+    /// Feeds the sample at the plant's current time and returns the truth and the estimate
+    /// in paper coordinates.
+    fn observe(&mut self, plant: &dyn Plant, sensors: &mut Sensors) -> (State, State) {
+        let truth = plant.truth();
+        self.filter.sensors(&sensors.sample(&truth));
+        if let Some(fix) = self.gps.sample_if_due(&truth) {
+            self.filter.gps(&fix);
+        }
+        self.seen = self.filter.state();
+        (paper_state(&truth.state), paper_state(&self.seen))
+    }
 }
 
 impl std::fmt::Debug for ClosedLoop {
@@ -78,7 +110,35 @@ impl ClosedLoop {
             true_state,
             seen_state,
             recovery: None,
+            onboard: None,
         }
+    }
+
+    /// Flies on the onboard estimator instead of the state noise: from now on the controller
+    /// sees `filter`'s estimate from the sensors (`Sensors::sample`) and `gps`; the observer
+    /// restarts at the first estimate (ΔF̂ = 0 there). Call before the first step.
+    pub fn with_estimator(mut self, gps: Gps, filter: OnboardEstimator) -> Self {
+        let mut onboard = Onboard {
+            gps,
+            filter,
+            seen: dobc::kinematics::RigidState::default(),
+        };
+        (self.true_state, self.seen_state) =
+            onboard.observe(self.plant.as_ref(), &mut self.sensors);
+        self.controller.reset_observer(&self.seen_state);
+        self.onboard = Some(onboard);
+        self
+    }
+
+    /// The NED position and velocity the controller sees: the estimate on an estimator
+    /// scenario, else the plant's truth (the state noise has no horizontal terms).
+    pub fn seen_position_velocity_ned(&self) -> ([f64; 3], [f64; 3]) {
+        let s = match &self.onboard {
+            Some(o) => o.seen,
+            None => self.plant.truth().state,
+        };
+        let (p, v) = (s.position_ned_m, s.velocity_ned_m_s);
+        ([p.x, p.y, p.z], [v.x, v.y, v.z])
     }
 
     /// Arms complete-loss recovery: the fault detector watches the observer's estimate, and
@@ -128,7 +188,7 @@ impl ClosedLoop {
     /// The loop for `scenario` flown by `law`: the scenario's plant, noise and seed, model,
     /// gains and period.
     pub fn for_scenario(scenario: &Scenario, law: Law) -> Self {
-        let cl = Self::new(
+        let mut cl = Self::new(
             scenario.build_plant(),
             Sensors::new(scenario.noise, scenario.seed),
             scenario.model,
@@ -136,6 +196,9 @@ impl ClosedLoop {
             law,
             scenario.dt_s,
         );
+        if let Some(filter) = OnboardEstimator::for_scenario(scenario) {
+            cl = cl.with_estimator(Gps::new(scenario.gps_noise, scenario.seed), filter);
+        }
         match (scenario.recovery, &scenario.plant) {
             (Some(gains), scenario::PlantKind::RigidBody(o)) => cl.with_recovery(
                 scenario.vehicle,
@@ -193,7 +256,10 @@ impl ClosedLoop {
             .unwrap_or(self.controller.last().force_n);
         self.plant.step(self.dt_s, &force_n);
         self.k += 1;
-        (self.true_state, self.seen_state) = observe(self.plant.as_ref(), &mut self.sensors);
+        (self.true_state, self.seen_state) = match &mut self.onboard {
+            Some(o) => o.observe(self.plant.as_ref(), &mut self.sensors),
+            None => observe(self.plant.as_ref(), &mut self.sensors),
+        };
     }
 
     /// The plant.
@@ -357,9 +423,8 @@ pub fn simulate_position(
     let mut position = Vec::with_capacity(n);
     let start = Instant::now();
     for k in 0..=steps {
-        let truth = closed_loop.plant().truth();
-        let (p, v) = (truth.state.position_ned_m, truth.state.velocity_ned_m_s);
-        let (r, p) = front.reference(closed_loop.time_s(), [p.x, p.y, p.z], [v.x, v.y, v.z]);
+        let (p, v) = closed_loop.seen_position_velocity_ned();
+        let (r, p) = front.reference(closed_loop.time_s(), p, v);
         closed_loop.set_recovery_target_ne(p.reference.pos_ne_m);
         samples.push(closed_loop.control(&r));
         position.push(p);
