@@ -44,7 +44,7 @@ use link::{
     ActuatorCommand, AutopilotIn, AutopilotLink, Endpoint, GeoOrigin, LinkError, StateSample, Wait,
 };
 use rt::{Histogram, Percentiles, Shutdown};
-use scenario::{RateSource, Scenario};
+use scenario::{OnboardEstimator, RateSource, Scenario};
 use std::fs::File;
 use std::time::{Duration, Instant};
 
@@ -182,6 +182,9 @@ struct FlightLoop<'a> {
     pending: Option<StateSample>,
     /// `rates = "gyro"`: states that found no gyro sample of their time (the first is logged).
     unmatched: u64,
+    /// `sim.state = "estimator"`: the filter fed `HIL_SENSOR` and `HIL_GPS`; its estimate
+    /// replaces the state message's content (the message still paces the loop).
+    onboard: Option<OnboardEstimator>,
 }
 
 /// True when `msg` belongs to a sample newer than `after_usec`.
@@ -197,8 +200,11 @@ impl FlightLoop<'_> {
     /// Handles one message; returns the state sample if it was one.
     fn handle(&mut self, msg: AutopilotIn) -> Option<StateSample> {
         match msg {
-            AutopilotIn::State(s) => {
+            AutopilotIn::State(mut s) => {
                 self.computer.sim_state_heard(); // reliability: flight_computer/sim_watch.rs
+                if let Some(o) = &self.onboard {
+                    s.state = o.state();
+                }
                 if self.rates == RateSource::State {
                     return Some(s);
                 }
@@ -207,6 +213,11 @@ impl FlightLoop<'_> {
                 }
                 if self.pending.replace(s).is_some() {
                     self.unmatched_state();
+                }
+            }
+            AutopilotIn::Gps(g) => {
+                if let Some(o) = &mut self.onboard {
+                    o.gps(&g);
                 }
             }
             AutopilotIn::CommandAck { command, outcome } => {
@@ -228,6 +239,9 @@ impl FlightLoop<'_> {
                 }
             }
             AutopilotIn::Sensors(s) => {
+                if let Some(o) = &mut self.onboard {
+                    o.sensors(&s);
+                }
                 let t_usec = time_usec(s.time_s);
                 self.gyro = Some((t_usec, s));
                 let merged = match self.pending.take() {
@@ -603,6 +617,7 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         gyro: None,
         pending: None,
         unmatched: 0,
+        onboard: OnboardEstimator::for_scenario(scenario),
         summary: Summary {
             ending: Ending::Completed,
             mode: if options.realtime {
