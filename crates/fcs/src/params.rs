@@ -169,6 +169,7 @@ params! {
     LNDMC_THR_FRAC: "", 0.05, 1.0, 0.5, Float, true, "Land detector: total commanded thrust below this fraction of the weight m g counts as touched down.";
     LNDMC_TRIG_S: "s", 0.0, 10.0, 0.5, Float, true, "Land detector: how long both touchdown conditions must hold.";
     LNDMC_ALT_GND: "m", 0.01, 10.0, 0.2, Float, true, "Land detector: an armed vehicle counts as in the air once it is this far above home.";
+    GF_MAX_HOR_DIST: "m", 0.0, 100000.0, 0.0, Float, true, "Geofence: largest horizontal distance from home (0 = no limit).";
 }
 
 /// Number of parameters (MAVLink `param_count`).
