@@ -6,22 +6,32 @@
 //!
 //! | mode | main | sub | behaviour |
 //! |---|---|---|---|
-//! | ALTCTL | 2 | 0 | hold: level attitude, altitude and yaw held where they can stop |
-//! | OFFBOARD | 6 | 0 | follow `SET_ATTITUDE_TARGET` / `SET_POSITION_TARGET_LOCAL_NED` (altitude or climb rate, yaw or yaw rate) through the shaper |
-//! | AUTO.TAKEOFF | 4 | 2 | climb to home + the takeoff altitude, then ALTCTL |
-//! | AUTO.LOITER | 4 | 3 | as ALTCTL (what MAVSDK's `hold()` asks for) |
+//! | ALTCTL | 2 | 0 | hold: level attitude, altitude and yaw held where they can stop (drifts horizontally) |
+//! | POSCTL | 3 | 0 | hold the position where it was entered (x, y through the position loop), altitude and yaw as ALTCTL |
+//! | OFFBOARD | 6 | 0 | follow `SET_ATTITUDE_TARGET` / `SET_POSITION_TARGET_*` (x, y or vx, vy; altitude or climb rate; yaw or yaw rate) |
+//! | AUTO.TAKEOFF | 4 | 2 | climb to home + the takeoff altitude holding x, y, then ALTCTL (select POSCTL or AUTO.LOITER to keep holding x, y) |
+//! | AUTO.LOITER | 4 | 3 | hold the position where it was entered, or fly to and hold a `MAV_CMD_DO_REPOSITION` point |
 //! | AUTO.MISSION | 4 | 4 | fly the scenario trajectory the autopilot supplies each step |
-//! | AUTO.LAND | 4 | 6 | level, descend at `MPC_LAND_SPEED` until touchdown, then disarm |
+//! | AUTO.RTL | 4 | 5 | climb to home + `RTL_RETURN_ALT` (kept if higher), fly home at `MPC_XY_CRUISE`, land there, disarm |
+//! | AUTO.LAND | 4 | 6 | hold x, y, descend at `MPC_LAND_SPEED` until touchdown, then disarm |
+//!
+//! Position holding needs a position loop ([`FlightControl::set_position_loop`]) and the
+//! measured horizontal state ([`Inputs::horizontal`]); without them POSCTL and AUTO.RTL are
+//! refused and the other modes hold attitude as ALTCTL does. Home is where the vehicle was
+//! armed.
 //!
 //! Armed and landed state are separate from the mode (as in PX4): a disarmed vehicle has a
 //! mode too. `LandedState` uses `MAV_LANDED_STATE` values.
 //!
 //! Failsafes (each raises a `STATUSTEXT` saying why):
 //! - OFFBOARD setpoint stream silent for `COM_OF_LOSS_T` (autopilot clock) → `COM_OBL_ACT`
-//!   (hold or land); a climb or yaw rate no setpoint has repeated for `COM_OF_LOSS_T` (the
+//!   (land, hold position or return); a climb or yaw rate no setpoint has repeated for `COM_OF_LOSS_T` (the
 //!   stream goes on with other setpoints) stops that axis where it can, without a mode change;
 //! - all GCS links silent for `COM_DL_LOSS_T` (the autopilot measures the silence on the wall
-//!   clock and passes it in), in the air → `NAV_DLL_ACT` (disabled, hold or land);
+//!   clock and passes it in), in the air → `NAV_DLL_ACT` (disabled, hold position, return
+//!   (the default) or land);
+//! - farther than `GF_MAX_HOR_DIST` from home (when > 0), in the air → `GF_ACTION` (none,
+//!   warn, hold position, return (the default) or land); targets beyond it are refused;
 //! - measured tilt beyond `FS_TILT_MAX` or altitude above home beyond `FS_ALT_MAX`, in the air
 //!   → `FS_ENV_ACT` (warn, recover by holding level inside the envelope, or land);
 //! - sim link lost (no state for `COM_SIM_LOSS_T`, measured by the autopilot) → reported;
@@ -31,10 +41,12 @@
 //! [`FlightControl::step`].
 
 use crate::params::{Inconsistency, Param, ParamStore};
+use crate::position::{HorizontalReference, HorizontalState, Jet, OtherAxes, PositionLoop};
 use crate::shaper::{
     Clamped, SetpointError, Shaper, ShaperLimits, align_yaw, euler_from_quaternion,
 };
 use crate::text::{Notice, NoticeQueue, Severity, Text};
+use crate::waypoints::Leg;
 use dobc::{Reference, State, Vec4, Vehicle};
 use std::fmt;
 
@@ -43,26 +55,32 @@ use std::fmt;
 pub enum FlightMode {
     /// PX4 ALTCTL (2): altitude-and-attitude hold.
     AltCtl,
+    /// PX4 POSCTL (3): position hold.
+    PosCtl,
     /// PX4 OFFBOARD (6): ground-station setpoints.
     Offboard,
     /// PX4 AUTO.TAKEOFF (4/2).
     Takeoff,
-    /// PX4 AUTO.LOITER (4/3): hold, as ALTCTL.
+    /// PX4 AUTO.LOITER (4/3): position hold (at a `DO_REPOSITION` point when one was given).
     Loiter,
     /// PX4 AUTO.MISSION (4/4): the scenario trajectory.
     Mission,
+    /// PX4 AUTO.RTL (4/5): return to home and land.
+    Rtl,
     /// PX4 AUTO.LAND (4/6).
     Land,
 }
 
 impl FlightMode {
     /// Every mode.
-    pub const ALL: [FlightMode; 6] = [
+    pub const ALL: [FlightMode; 8] = [
         FlightMode::AltCtl,
+        FlightMode::PosCtl,
         FlightMode::Offboard,
         FlightMode::Takeoff,
         FlightMode::Loiter,
         FlightMode::Mission,
+        FlightMode::Rtl,
         FlightMode::Land,
     ];
 
@@ -70,10 +88,12 @@ impl FlightMode {
     pub fn px4_main_sub(self) -> (u8, u8) {
         match self {
             FlightMode::AltCtl => (2, 0),
+            FlightMode::PosCtl => (3, 0),
             FlightMode::Offboard => (6, 0),
             FlightMode::Takeoff => (4, 2),
             FlightMode::Loiter => (4, 3),
             FlightMode::Mission => (4, 4),
+            FlightMode::Rtl => (4, 5),
             FlightMode::Land => (4, 6),
         }
     }
@@ -85,14 +105,16 @@ impl FlightMode {
     }
 
     /// The mode of a PX4 (main, sub) pair, if we have it. Main modes without sub modes
-    /// (ALTCTL, OFFBOARD) accept any sub mode.
+    /// (ALTCTL, POSCTL, OFFBOARD) accept any sub mode.
     pub fn from_px4(main: u8, sub: u8) -> Option<Self> {
         match (main, sub) {
             (2, _) => Some(FlightMode::AltCtl),
+            (3, _) => Some(FlightMode::PosCtl),
             (6, _) => Some(FlightMode::Offboard),
             (4, 2) => Some(FlightMode::Takeoff),
             (4, 3) => Some(FlightMode::Loiter),
             (4, 4) => Some(FlightMode::Mission),
+            (4, 5) => Some(FlightMode::Rtl),
             (4, 6) => Some(FlightMode::Land),
             _ => None,
         }
@@ -111,10 +133,12 @@ impl FlightMode {
     pub fn name(self) -> &'static str {
         match self {
             FlightMode::AltCtl => "ALTCTL",
+            FlightMode::PosCtl => "POSCTL",
             FlightMode::Offboard => "OFFBOARD",
             FlightMode::Takeoff => "AUTO.TAKEOFF",
             FlightMode::Loiter => "AUTO.LOITER",
             FlightMode::Mission => "AUTO.MISSION",
+            FlightMode::Rtl => "AUTO.RTL",
             FlightMode::Land => "AUTO.LAND",
         }
     }
@@ -168,6 +192,24 @@ pub enum Command {
     Land,
     /// `MAV_CMD_DO_SET_MODE` (or the `SET_MODE` message).
     SetMode(FlightMode),
+    /// `MAV_CMD_NAV_RETURN_TO_LAUNCH`: AUTO.RTL.
+    ReturnToLaunch,
+    /// `MAV_CMD_DO_REPOSITION` (converted to the local frame by the link): fly to a point and
+    /// hold it in AUTO.LOITER. `None` keeps the current target of that axis (NaN on the wire,
+    /// as PX4 reads it).
+    Reposition {
+        /// Target (north, east) from the NED origin \[m\]; `None` keeps the current one.
+        pos_ne_m: Option<[f64; 2]>,
+        /// Target altitude h = −z_NED \[m\]; `None` keeps the current one.
+        alt_m: Option<f64>,
+        /// Target yaw ψ \[rad\]; `None` keeps the current one.
+        yaw_rad: Option<f64>,
+        /// Ground speed \[m/s\]; `None` (−1 or NaN on the wire) uses `MPC_XY_CRUISE`.
+        speed_m_s: Option<f64>,
+        /// `MAV_DO_REPOSITION_FLAGS_CHANGE_MODE`: switch to AUTO.LOITER. Without it the point is
+        /// taken only in AUTO.LOITER.
+        change_mode: bool,
+    },
 }
 
 /// Why a command was refused (answer `MAV_RESULT_DENIED` or `TEMPORARILY_REJECTED`, and send
@@ -204,6 +246,24 @@ pub enum Refusal {
     InAir,
     /// A non-finite command argument.
     BadArgument(&'static str),
+    /// Position modes need a position loop and a horizontal position.
+    NoPosition,
+    /// Armed but on the ground: take off first.
+    Landed,
+    /// A target farther from home than `GF_MAX_HOR_DIST`.
+    OutsideGeofence {
+        /// Horizontal distance of the target from home \[m\].
+        dist_m: f64,
+        /// `GF_MAX_HOR_DIST` \[m\].
+        max_m: f64,
+    },
+    /// A target altitude below home.
+    BelowHome {
+        /// How far below home \[m\].
+        below_m: f64,
+    },
+    /// `DO_REPOSITION` without the change-mode flag outside AUTO.LOITER.
+    NotInLoiter,
 }
 
 impl Refusal {
@@ -229,6 +289,17 @@ impl Refusal {
             Refusal::NotArmed => Text::from_str_truncated("refused: not armed"),
             Refusal::InAir => Text::from_str_truncated("disarm refused: in air (use force)"),
             Refusal::BadArgument(what) => Text::format(format_args!("refused: {what} not finite")),
+            Refusal::NoPosition => Text::from_str_truncated("refused: no position control"),
+            Refusal::Landed => Text::from_str_truncated("refused: landed (take off first)"),
+            Refusal::OutsideGeofence { dist_m, max_m } => Text::format(format_args!(
+                "refused: {dist_m:.0} m from home > GF_MAX_HOR_DIST {max_m:.0} m"
+            )),
+            Refusal::BelowHome { below_m } => {
+                Text::format(format_args!("refused: altitude {below_m:.1} m below home"))
+            }
+            Refusal::NotInLoiter => {
+                Text::from_str_truncated("refused: not in AUTO.LOITER, no mode change flag")
+            }
         }
     }
 }
@@ -269,6 +340,16 @@ pub enum Setpoint {
         yaw_rad: Option<f64>,
         /// ψ̇ \[rad/s\], used when `yaw_rad` is `None`.
         yaw_rate_rad_s: Option<f64>,
+    },
+    /// `SET_POSITION_TARGET_*` x, y or vx, vy (NED): a horizontal position to hold, or a
+    /// horizontal velocity to fly (followed while setpoints carrying it keep coming within
+    /// `COM_OF_LOSS_T`; then the vehicle holds where the reference is). A position wins over a
+    /// velocity when both are given. Flown through the position loop in OFFBOARD.
+    Horizontal {
+        /// (north, east) \[m\].
+        pos_ne_m: Option<[f64; 2]>,
+        /// (v_north, v_east) \[m/s\], used when `pos_ne_m` is `None`.
+        vel_ne_m_s: Option<[f64; 2]>,
     },
 }
 
@@ -315,6 +396,13 @@ impl Setpoint {
                 climb_rate_m_s.map_or(Ok(()), |v| check(v, "climb rate"))?;
                 yaw_rad.map_or(Ok(()), |y| check(y, "yaw"))?;
                 yaw_rate_rad_s.map_or(Ok(()), |r| check(r, "yaw rate"))
+            }
+            Setpoint::Horizontal {
+                pos_ne_m,
+                vel_ne_m_s,
+            } => {
+                pos_ne_m.map_or(Ok(()), |p| check(p[0], "x").and(check(p[1], "y")))?;
+                vel_ne_m_s.map_or(Ok(()), |v| check(v[0], "vx").and(check(v[1], "vy")))
             }
         }
     }
@@ -367,6 +455,9 @@ pub struct Inputs {
     /// The scenario trajectory evaluated at [`FlightControl::mission_time_s`] (the caller
     /// owns the trajectory); `None` when there is none or it has ended.
     pub mission_reference: Option<Reference>,
+    /// The measured horizontal position and velocity (NED); `None` when there is none (the
+    /// position-holding modes then hold attitude, as ALTCTL).
+    pub horizontal: Option<HorizontalState>,
 }
 
 /// Outputs of one step.
@@ -389,6 +480,9 @@ pub struct Outputs {
     pub just_disarmed: bool,
     /// A failsafe is active (latched until the mode is changed by a command).
     pub failsafe: Option<Failsafe>,
+    /// The horizontal reference the position loop followed at this step (a position-holding
+    /// mode with a position loop), `None` otherwise.
+    pub horizontal: Option<HorizontalReference>,
 }
 
 /// The failsafe that last changed the mode.
@@ -402,6 +496,8 @@ pub enum Failsafe {
     Tilt,
     /// Altitude envelope exceeded.
     Altitude,
+    /// Farther from home than `GF_MAX_HOR_DIST`.
+    Geofence,
 }
 
 /// Longest step the shaper is advanced by at once \[s\]: a gap in the autopilot clock (a stall)
@@ -411,9 +507,53 @@ pub const MAX_STEP_S: f64 = 0.1;
 /// Minimum time between two "setpoint clamped" notices \[s\].
 const CLAMP_NOTICE_MIN_S: f64 = 1.0;
 
+/// Where the horizontal reference of a position-holding mode comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Horizontal {
+    /// No position control: φd, θd from the shaper.
+    Off,
+    /// Hold this point (north, east) \[m\].
+    Hold([f64; 2]),
+    /// Fly a leg started at autopilot time `start_s`, then hold its end.
+    Leg { leg: Leg, start_s: f64 },
+    /// OFFBOARD velocity: the reference point moves at `vel` \[m/s\]; `at_s` is when the
+    /// velocity was last commanded.
+    Velocity {
+        pos: [f64; 2],
+        vel: [f64; 2],
+        at_s: f64,
+    },
+}
+
+/// AUTO.RTL's phases.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum RtlPhase {
+    /// Climbing to the return altitude, holding x, y.
+    Climb,
+    /// Flying the leg home.
+    Return,
+    /// Descending over home until touchdown.
+    Descend,
+}
+
+/// The last horizontal OFFBOARD setpoint (seeds OFFBOARD on entry).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum HorizontalSetpoint {
+    Pos([f64; 2]),
+    Vel([f64; 2], f64),
+}
+
 /// The flight control state machine. See the module documentation.
 #[derive(Debug, Clone)]
 pub struct FlightControl {
+    position_loop: Option<PositionLoop>,
+    horizontal: Horizontal,
+    last_horizontal_state: Option<HorizontalState>,
+    last_horizontal_ref: Option<HorizontalReference>,
+    home_ne_m: [f64; 2],
+    rtl_phase: RtlPhase,
+    pending_horizontal: Option<HorizontalSetpoint>,
+    geofence_latched: bool,
     weight_n: f64,
     mode: FlightMode,
     armed: bool,
@@ -454,6 +594,14 @@ impl FlightControl {
         };
         let shaper = Shaper::at_rest(&pos);
         Self {
+            position_loop: None,
+            horizontal: Horizontal::Off,
+            last_horizontal_state: None,
+            last_horizontal_ref: None,
+            home_ne_m: [0.0; 2],
+            rtl_phase: RtlPhase::Climb,
+            pending_horizontal: None,
+            geofence_latched: false,
             weight_n: vehicle.mass_kg * vehicle.gravity_m_s2,
             mode: FlightMode::AltCtl,
             armed: false,
@@ -504,6 +652,99 @@ impl FlightControl {
     /// Current mode.
     pub fn mode(&self) -> FlightMode {
         self.mode
+    }
+
+    /// Gives the position-holding modes their outer loop (its period is the control period);
+    /// without one they hold attitude as ALTCTL.
+    pub fn set_position_loop(&mut self, position_loop: PositionLoop) {
+        self.position_loop = Some(position_loop);
+    }
+
+    /// Home (north, east), where the vehicle was armed \[m\].
+    pub fn home_ne_m(&self) -> [f64; 2] {
+        self.home_ne_m
+    }
+
+    /// The horizontal reference the position loop followed at the last step, if it flew.
+    pub fn horizontal_reference(&self) -> Option<&HorizontalReference> {
+        self.last_horizontal_ref.as_ref()
+    }
+
+    /// Position holding is possible: a position loop and a measured horizontal state.
+    fn position_ready(&self) -> bool {
+        self.position_loop.is_some() && self.last_horizontal_state.is_some()
+    }
+
+    /// Landing: AUTO.LAND, or AUTO.RTL over home.
+    fn landing(&self) -> bool {
+        self.mode == FlightMode::Land
+            || (self.mode == FlightMode::Rtl && self.rtl_phase == RtlPhase::Descend)
+    }
+
+    /// The horizontal reference now (autopilot time `t`), if position control is on.
+    fn horizontal_at(&self, t: f64) -> Option<HorizontalReference> {
+        match self.horizontal {
+            Horizontal::Off => None,
+            Horizontal::Hold(p) => Some(HorizontalReference::hold(p)),
+            Horizontal::Leg { leg, start_s } => Some(leg.eval(t - start_s)),
+            Horizontal::Velocity { pos, vel, .. } => Some(HorizontalReference {
+                pos_ne_m: pos,
+                vel_ne_m_s: vel,
+                ..HorizontalReference::default()
+            }),
+        }
+    }
+
+    /// The point to hold from now: the reference's position when position control is on, the
+    /// measured position otherwise.
+    fn hold_point(&self, t: f64) -> Option<[f64; 2]> {
+        self.horizontal_at(t)
+            .map(|r| r.pos_ne_m)
+            .or(self.last_horizontal_state.map(|h| h.pos_ne_m))
+    }
+
+    /// Switches position control on at `t`, holding `point` (or where it is), with the loop's
+    /// filter seeded from the current attitude reference when it was off.
+    fn hold_here(&mut self, t: f64, point: Option<[f64; 2]>) {
+        if !self.position_ready() {
+            self.horizontal = Horizontal::Off;
+            return;
+        }
+        let Some(pt) = point.or(self.hold_point(t)) else {
+            return;
+        };
+        if self.horizontal == Horizontal::Off {
+            let r = self.reference;
+            let g = self.gravity_m_s2();
+            if let Some(pl) = self.position_loop.as_mut() {
+                pl.seed_from_attitude(r.pos[0], r.pos[1], r.pos[2], g + r.acc[3]);
+            }
+        }
+        self.horizontal = Horizontal::Hold(pt);
+    }
+
+    fn gravity_m_s2(&self) -> f64 {
+        self.position_loop
+            .map_or(9.81, |pl| pl.config().gravity_m_s2)
+    }
+
+    /// Starts a leg from the current hold point to `to` at `speed_m_s`.
+    fn fly_to(&mut self, t: f64, to: [f64; 2], speed_m_s: f64, p: &ParamStore) {
+        self.hold_here(t, None);
+        if let Some(from) = self
+            .hold_point(t)
+            .filter(|_| self.horizontal != Horizontal::Off)
+        {
+            let leg = Leg::new(from, to, speed_m_s, p.f64(Param::MPC_ACC_HOR));
+            self.horizontal = Horizontal::Leg { leg, start_s: t };
+        }
+    }
+
+    /// The distance of `pos` from home and the limit, when it is beyond `GF_MAX_HOR_DIST`.
+    fn outside_geofence(&self, pos: [f64; 2], p: &ParamStore) -> Option<(f64, f64)> {
+        let max = p.f64(Param::GF_MAX_HOR_DIST);
+        let d = (pos[0] - self.home_ne_m[0]).hypot(pos[1] - self.home_ne_m[1]);
+        (max > 0.0 && d > max).then_some((d, max))
     }
 
     /// Motors may run.
@@ -558,7 +799,7 @@ impl FlightControl {
 
     fn limits(&self, p: &ParamStore) -> ShaperLimits {
         let l = ShaperLimits::from_params(p, self.home_h_m);
-        if self.mode == FlightMode::Land {
+        if self.landing() {
             l.with_descent_speed(p.f64(Param::MPC_LAND_SPEED))
         } else {
             l
@@ -632,8 +873,13 @@ impl FlightControl {
                 self.in_air = false;
                 self.landed = LandedState::OnGround;
                 self.home_h_m = state.xi1[3];
+                if let Some(h) = self.last_horizontal_state {
+                    self.home_ne_m = h.pos_ne_m;
+                }
+                self.horizontal = Horizontal::Off;
                 self.failsafe = None;
                 self.envelope_latched = false;
+                self.geofence_latched = false;
                 self.touchdown_since_s = None;
                 self.touched_down_at_s = None;
                 self.shaper = Shaper::at_rest(&state.xi1);
@@ -683,8 +929,24 @@ impl FlightControl {
                 self.set_mode(FlightMode::Land, time_s, p);
                 Ok(())
             }
+            Command::ReturnToLaunch => {
+                self.check_rtl()?;
+                self.set_mode(FlightMode::Rtl, time_s, p);
+                Ok(())
+            }
+            Command::Reposition {
+                pos_ne_m,
+                alt_m,
+                yaw_rad,
+                speed_m_s,
+                change_mode,
+            } => self.reposition(pos_ne_m, alt_m, yaw_rad, speed_m_s, change_mode, time_s, p),
             Command::SetMode(mode) => {
                 match mode {
+                    FlightMode::Rtl => self.check_rtl()?,
+                    FlightMode::PosCtl if !self.position_ready() => {
+                        return Err(Refusal::NoPosition);
+                    }
                     FlightMode::Offboard if !self.stream_alive(time_s, p) => {
                         return Err(Refusal::NoOffboardStream);
                     }
@@ -705,6 +967,90 @@ impl FlightControl {
         }
     }
 
+    /// AUTO.RTL needs to be armed, in the air and to have position control.
+    fn check_rtl(&self) -> Result<(), Refusal> {
+        if !self.armed {
+            Err(Refusal::NotArmed)
+        } else if !self.in_air {
+            Err(Refusal::Landed)
+        } else if !self.position_ready() {
+            Err(Refusal::NoPosition)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// `MAV_CMD_DO_REPOSITION`: checked whole before anything changes.
+    #[allow(clippy::too_many_arguments)]
+    fn reposition(
+        &mut self,
+        pos_ne_m: Option<[f64; 2]>,
+        alt_m: Option<f64>,
+        yaw_rad: Option<f64>,
+        speed_m_s: Option<f64>,
+        change_mode: bool,
+        t: f64,
+        p: &ParamStore,
+    ) -> Result<(), Refusal> {
+        if pos_ne_m.is_some_and(|q| !(q[0].is_finite() && q[1].is_finite())) {
+            return Err(Refusal::BadArgument("position"));
+        }
+        if alt_m.is_some_and(|a| !a.is_finite()) {
+            return Err(Refusal::BadArgument("altitude"));
+        }
+        if yaw_rad.is_some_and(|a| !a.is_finite()) {
+            return Err(Refusal::BadArgument("yaw"));
+        }
+        if speed_m_s.is_some_and(|a| !a.is_finite()) {
+            return Err(Refusal::BadArgument("speed"));
+        }
+        if !self.armed {
+            return Err(Refusal::NotArmed);
+        }
+        if !self.in_air {
+            return Err(Refusal::Landed);
+        }
+        if !self.position_ready() {
+            return Err(Refusal::NoPosition);
+        }
+        if !change_mode && self.mode != FlightMode::Loiter {
+            return Err(Refusal::NotInLoiter);
+        }
+        if let Some((dist_m, max_m)) = pos_ne_m.and_then(|q| self.outside_geofence(q, p)) {
+            return Err(Refusal::OutsideGeofence { dist_m, max_m });
+        }
+        if let Some(a) = alt_m.filter(|a| *a < self.home_h_m) {
+            return Err(Refusal::BelowHome {
+                below_m: self.home_h_m - a,
+            });
+        }
+        if self.mode != FlightMode::Loiter {
+            self.set_mode(FlightMode::Loiter, t, p);
+        } else {
+            self.failsafe = None;
+        }
+        let lim = self.limits(p);
+        if let Some(a) = alt_m {
+            let _ = self.shaper.set_altitude(a, &lim);
+        }
+        if let Some(y) = yaw_rad {
+            let _ = self.shaper.set_yaw(y);
+        }
+        if let Some(to) = pos_ne_m {
+            let speed = speed_m_s
+                .filter(|v| *v > 0.0)
+                .unwrap_or(p.f64(Param::MPC_XY_CRUISE))
+                .min(p.f64(Param::MPC_XY_VEL_MAX));
+            self.fly_to(t, to, speed, p);
+        }
+        self.notice(
+            t,
+            Severity::Info,
+            Text::from_str_truncated("reposition accepted"),
+        );
+        Ok(())
+    }
+
     fn stream_alive(&self, time_s: f64, p: &ParamStore) -> bool {
         self.last_setpoint_s
             .is_some_and(|t| time_s - t <= p.f64(Param::COM_OF_LOSS_T))
@@ -718,16 +1064,36 @@ impl FlightControl {
 
     fn enter_mode(&mut self, mode: FlightMode, time_s: f64, p: &ParamStore) {
         let was = self.mode;
-        if was == FlightMode::Mission && mode != FlightMode::Mission {
-            // Continue from where the trajectory left the reference.
+        let positioned = self.horizontal != Horizontal::Off;
+        if (was == FlightMode::Mission && mode != FlightMode::Mission)
+            || (positioned && !Self::holds_position(mode))
+        {
+            // Continue from where the trajectory (or the position loop) left the reference.
             self.shaper = Shaper::from_reference(&self.reference);
+        }
+        if !Self::holds_position(mode) {
+            self.horizontal = Horizontal::Off;
         }
         self.mode = mode;
         let lim = self.limits(p);
         match mode {
-            FlightMode::AltCtl | FlightMode::Loiter => self.shaper.hold(&lim),
+            FlightMode::AltCtl => self.shaper.hold(&lim),
+            FlightMode::PosCtl | FlightMode::Loiter => {
+                self.shaper.hold(&lim);
+                self.hold_here(time_s, None);
+            }
+            FlightMode::Rtl => {
+                self.shaper.hold(&lim);
+                self.hold_here(time_s, None);
+                self.rtl_phase = RtlPhase::Climb;
+                let climb_to = (self.home_h_m + p.f64(Param::RTL_RETURN_ALT)).min(lim.alt_max_m);
+                if climb_to > self.shaper.axis(3).target() {
+                    let _ = self.shaper.set_altitude(climb_to, &lim);
+                }
+            }
             FlightMode::Takeoff => {
                 self.shaper.hold(&lim);
+                self.hold_here(time_s, None);
                 let target = self.takeoff_target_m.min(lim.alt_max_m);
                 let _ = self.shaper.set_altitude(target, &lim);
                 if self.armed && !self.in_air {
@@ -736,6 +1102,7 @@ impl FlightControl {
             }
             FlightMode::Land => {
                 self.shaper.hold(&lim);
+                self.hold_here(time_s, None);
                 self.shaper.descend();
                 self.touchdown_since_s = None;
                 self.touched_down_at_s = None;
@@ -772,6 +1139,17 @@ impl FlightControl {
                     }
                     None => {}
                 }
+                match self.pending_horizontal {
+                    Some(HorizontalSetpoint::Pos(q)) => self.hold_here(time_s, Some(q)),
+                    Some(HorizontalSetpoint::Vel(v, at_s)) if time_s - at_s <= loss_s => {
+                        self.hold_here(time_s, None);
+                        if let Some(pos) = self.hold_point(time_s).filter(|_| self.position_ready())
+                        {
+                            self.horizontal = Horizontal::Velocity { pos, vel: v, at_s };
+                        }
+                    }
+                    _ => {}
+                }
             }
             FlightMode::Mission => {
                 self.mission_start_s = time_s;
@@ -787,6 +1165,14 @@ impl FlightControl {
         }
     }
 
+    /// The modes that hold position (when a position loop and a position are there).
+    fn holds_position(mode: FlightMode) -> bool {
+        !matches!(
+            mode,
+            FlightMode::AltCtl | FlightMode::Mission | FlightMode::Offboard
+        )
+    }
+
     fn disarm(&mut self, time_s: f64, why: &str) {
         self.armed = false;
         self.in_air = false;
@@ -794,7 +1180,11 @@ impl FlightControl {
         self.touchdown_since_s = None;
         self.touched_down_at_s = None;
         self.notice(time_s, Severity::Info, Text::from_str_truncated(why));
-        if self.mode == FlightMode::Land || self.mode == FlightMode::Takeoff {
+        self.horizontal = Horizontal::Off;
+        if matches!(
+            self.mode,
+            FlightMode::Land | FlightMode::Takeoff | FlightMode::Rtl
+        ) {
             self.mode = FlightMode::AltCtl;
         }
     }
@@ -809,6 +1199,14 @@ impl FlightControl {
         p: &ParamStore,
     ) -> Result<SetpointOutcome, SetpointError> {
         sp.validate()?;
+        if let Setpoint::Horizontal {
+            pos_ne_m: Some(q), ..
+        } = *sp
+        {
+            if let Some((dist_m, max_m)) = self.outside_geofence(q, p) {
+                return Err(SetpointError::OutsideGeofence { dist_m, max_m });
+            }
+        }
         self.last_setpoint_s = Some(time_s);
         match *sp {
             Setpoint::Attitude {
@@ -839,6 +1237,26 @@ impl FlightControl {
                     self.pending_yaw = Some(rate(r));
                 }
             }
+            Setpoint::Horizontal {
+                pos_ne_m,
+                vel_ne_m_s,
+            } => {
+                if let Some(q) = pos_ne_m {
+                    self.pending_horizontal = Some(HorizontalSetpoint::Pos(q));
+                } else if let Some(v) = vel_ne_m_s {
+                    let vmax = p.f64(Param::MPC_XY_VEL_MAX);
+                    let n = v[0].hypot(v[1]);
+                    let v = if n > vmax {
+                        [v[0] * vmax / n, v[1] * vmax / n]
+                    } else {
+                        v
+                    };
+                    self.pending_horizontal = Some(HorizontalSetpoint::Vel(v, time_s));
+                }
+            }
+        }
+        if matches!(sp, Setpoint::Attitude { .. }) {
+            self.pending_horizontal = None;
         }
         let lim = self.limits(p);
         let mut clamped = Clamped::default();
@@ -851,6 +1269,11 @@ impl FlightControl {
             } => {
                 let (r, pi, _) = crate::shaper::limit_tilt(roll_rad, pitch_rad, lim.tilt_max_rad);
                 clamped.tilt = r != roll_rad || pi != pitch_rad;
+                if applied && self.horizontal != Horizontal::Off {
+                    // Attitude setpoints take over from the position loop where it left φd, θd.
+                    self.shaper = Shaper::from_reference(&self.reference);
+                    self.horizontal = Horizontal::Off;
+                }
                 if applied {
                     clamped = self
                         .shaper
@@ -887,6 +1310,19 @@ impl FlightControl {
                     }
                 }
             }
+            Setpoint::Horizontal { .. } if applied && self.position_ready() => {
+                match self.pending_horizontal {
+                    Some(HorizontalSetpoint::Pos(q)) => self.hold_here(time_s, Some(q)),
+                    Some(HorizontalSetpoint::Vel(v, at_s)) => {
+                        self.hold_here(time_s, None);
+                        if let Some(pos) = self.hold_point(time_s) {
+                            self.horizontal = Horizontal::Velocity { pos, vel: v, at_s };
+                        }
+                    }
+                    None => {}
+                }
+            }
+            Setpoint::Horizontal { .. } => {}
         }
         if clamped.any() && time_s - self.clamp_notice_at_s >= CLAMP_NOTICE_MIN_S {
             self.clamp_notice_at_s = time_s;
@@ -922,6 +1358,15 @@ impl FlightControl {
             self.last_state = inputs.state;
         }
         let state = self.last_state;
+        if let Some(h) = inputs.horizontal.filter(|h| {
+            h.pos_ne_m
+                .iter()
+                .chain(&h.vel_ne_m_s)
+                .all(|v| v.is_finite())
+        }) {
+            self.last_horizontal_state = Some(h);
+        }
+        self.last_horizontal_ref = None;
         self.mission_available = inputs.mission_reference.is_some_and(|r| r.is_finite());
         let just_armed = std::mem::take(&mut self.just_armed);
         let mut just_disarmed = false;
@@ -945,6 +1390,9 @@ impl FlightControl {
                 self.shaper = Shaper::at_rest(&state.xi1);
                 self.home_h_m = state.xi1[3];
             }
+            if let Some(h) = self.last_horizontal_state {
+                self.home_ne_m = h.pos_ne_m;
+            }
             self.reference = self.shaper.reference();
             return self.outputs(state, just_armed, false);
         }
@@ -958,7 +1406,7 @@ impl FlightControl {
             self.in_air = true;
             self.landed = match self.mode {
                 FlightMode::Takeoff => LandedState::Takeoff,
-                FlightMode::Land => LandedState::Landing,
+                _ if self.landing() => LandedState::Landing,
                 _ => LandedState::InAir,
             };
         }
@@ -984,7 +1432,40 @@ impl FlightControl {
                     self.landed = LandedState::InAir;
                 }
             }
-            FlightMode::Land => {
+            FlightMode::Rtl
+                if self.rtl_phase == RtlPhase::Climb && self.shaper.axis(3).is_settled(1e-3) =>
+            {
+                let speed = p.f64(Param::MPC_XY_CRUISE);
+                let home = self.home_ne_m;
+                self.fly_to(t, home, speed, p);
+                self.rtl_phase = RtlPhase::Return;
+                self.notice(
+                    t,
+                    Severity::Info,
+                    Text::from_str_truncated("RTL: returning"),
+                );
+            }
+            FlightMode::Rtl if self.rtl_phase == RtlPhase::Return => {
+                let arrived = match self.horizontal {
+                    Horizontal::Leg { leg, start_s } => t - start_s >= leg.duration_s(),
+                    _ => true,
+                };
+                if arrived {
+                    self.rtl_phase = RtlPhase::Descend;
+                    let home = self.home_ne_m;
+                    self.hold_here(t, Some(home));
+                    let lim = self.limits(p);
+                    self.shaper.hold(&lim);
+                    self.shaper.descend();
+                    self.touchdown_since_s = None;
+                    self.touched_down_at_s = None;
+                    if self.in_air {
+                        self.landed = LandedState::Landing;
+                    }
+                    self.notice(t, Severity::Info, Text::from_str_truncated("RTL: landing"));
+                }
+            }
+            _ if self.landing() => {
                 if let Some(td) = self.touched_down_at_s {
                     if t - td >= p.f64(Param::COM_DISARM_LAND) {
                         self.disarm(t, "landed, disarmed");
@@ -1001,6 +1482,11 @@ impl FlightControl {
                             self.in_air = false;
                             self.landed = LandedState::OnGround;
                             let lim = self.limits(p);
+                            if self.horizontal != Horizontal::Off {
+                                // On the ground: level, no more position holding.
+                                self.shaper = Shaper::from_reference(&self.reference);
+                                self.horizontal = Horizontal::Off;
+                            }
                             self.shaper.stop(&lim);
                             self.notice(t, Severity::Info, Text::from_str_truncated("touchdown"));
                         }
@@ -1060,12 +1546,47 @@ impl FlightControl {
         } else {
             shaped
         };
+        self.position_step(t, dt, p);
         // The shaper keeps following the held reference during the blend; once the mission
         // flies on its own, keep it at the mission reference so leaving is seamless.
         if self.mode == FlightMode::Mission && self.mission_blend.is_none() {
             self.shaper = Shaper::from_reference(&self.reference);
         }
         self.outputs(state, just_armed, just_disarmed)
+    }
+
+    /// The position loop's step in a position-holding mode: φd, θd (with their derivatives)
+    /// of `self.reference` from the horizontal reference and the measured horizontal state,
+    /// at the reference's ψd and ḧd (its jerk and snap taken as zero: the shaper's altitude
+    /// reference is C², so the tilt's second derivative misses the altitude jerk's share while
+    /// the altitude changes; holding altitude it is exact).
+    fn position_step(&mut self, t: f64, dt: f64, p: &ParamStore) {
+        if let Horizontal::Velocity { pos, vel, at_s } = self.horizontal {
+            if t - at_s > p.f64(Param::COM_OF_LOSS_T) {
+                // The velocity is no longer commanded: hold where the reference is.
+                self.horizontal = Horizontal::Hold(pos);
+            } else {
+                self.horizontal = Horizontal::Velocity {
+                    pos: [pos[0] + vel[0] * dt, pos[1] + vel[1] * dt],
+                    vel,
+                    at_s,
+                };
+            }
+        }
+        let (Some(href), Some(hs)) = (self.horizontal_at(t), self.last_horizontal_state) else {
+            return;
+        };
+        let Some(pl) = self.position_loop.as_mut() else {
+            return;
+        };
+        let r = self.reference;
+        let other = OtherAxes {
+            yaw_rad: Jet::new(r.pos[2], r.vel[2], r.acc[2]),
+            h_acc_m_s2: Jet::constant(r.acc[3]),
+        };
+        let out = pl.step(&href, &hs, &other);
+        out.apply(&mut self.reference);
+        self.last_horizontal_ref = Some(href);
     }
 
     /// A climb or yaw rate that no setpoint has repeated for `COM_OF_LOSS_T` (the stream may
@@ -1125,26 +1646,45 @@ impl FlightControl {
         }
         // OFFBOARD stream.
         if self.mode == FlightMode::Offboard && !self.stream_alive(t, p) {
-            let land = p.value(Param::COM_OBL_ACT) as i32 == 0;
-            self.notice(
-                t,
-                Severity::Critical,
-                Text::from_str_truncated(if land {
-                    "failsafe: offboard lost, landing"
-                } else {
-                    "failsafe: offboard lost, holding"
-                }),
-            );
-            self.failsafe_mode(
-                Failsafe::OffboardLoss,
-                if land {
-                    FlightMode::Land
-                } else {
-                    FlightMode::AltCtl
-                },
-                t,
-                p,
-            );
+            let (text, to) = match p.value(Param::COM_OBL_ACT) as i32 {
+                0 => ("failsafe: offboard lost, landing", FlightMode::Land),
+                2 if self.in_air && self.position_ready() => {
+                    ("failsafe: offboard lost, returning", FlightMode::Rtl)
+                }
+                _ => ("failsafe: offboard lost, holding", self.hold_mode()),
+            };
+            self.notice(t, Severity::Critical, Text::from_str_truncated(text));
+            self.failsafe_mode(Failsafe::OffboardLoss, to, t, p);
+        }
+        // Home distance.
+        let fence = self
+            .last_horizontal_state
+            .and_then(|h| self.outside_geofence(h.pos_ne_m, p));
+        match fence {
+            Some((dist, max)) if self.in_air && !self.geofence_latched => {
+                self.geofence_latched = true;
+                let act = p.value(Param::GF_ACTION) as i32;
+                let (what, to) = match act {
+                    2 => (" holding", Some(self.hold_mode())),
+                    3 if self.position_ready() => (" returning", Some(FlightMode::Rtl)),
+                    5 => (" landing", Some(FlightMode::Land)),
+                    _ => ("", None),
+                };
+                if act != 0 {
+                    self.notice(
+                        t,
+                        Severity::Critical,
+                        Text::format(format_args!(
+                            "failsafe: {dist:.0} m from home > {max:.0} m{what}"
+                        )),
+                    );
+                }
+                if let Some(to) = to.filter(|m| *m != self.mode && !self.landing()) {
+                    self.failsafe_mode(Failsafe::Geofence, to, t, p);
+                }
+            }
+            None => self.geofence_latched = false,
+            _ => {}
         }
         // GCS links.
         let lost = inputs
@@ -1153,22 +1693,15 @@ impl FlightControl {
         if lost && !self.gcs_loss_latched {
             self.gcs_loss_latched = true;
             let act = p.value(Param::NAV_DLL_ACT) as i32;
-            if self.in_air && act != 0 && self.mode != FlightMode::Land {
-                let land = act == 3;
-                self.notice(
-                    t,
-                    Severity::Critical,
-                    Text::from_str_truncated(if land {
-                        "failsafe: GCS link lost, landing"
-                    } else {
-                        "failsafe: GCS link lost, holding"
-                    }),
-                );
-                let to = if land {
-                    FlightMode::Land
-                } else {
-                    FlightMode::AltCtl
+            if self.in_air && act != 0 && !self.landing() && self.mode != FlightMode::Rtl {
+                let (text, to) = match act {
+                    3 => ("failsafe: GCS link lost, landing", FlightMode::Land),
+                    2 if self.position_ready() => {
+                        ("failsafe: GCS link lost, returning", FlightMode::Rtl)
+                    }
+                    _ => ("failsafe: GCS link lost, holding", self.hold_mode()),
                 };
+                self.notice(t, Severity::Critical, Text::from_str_truncated(text));
                 if self.mode != to {
                     self.failsafe_mode(Failsafe::GcsLoss, to, t, p);
                 }
@@ -1182,6 +1715,16 @@ impl FlightControl {
         } else if !lost && self.gcs_loss_latched {
             self.gcs_loss_latched = false;
             self.notice(t, Severity::Info, Text::from_str_truncated("GCS link back"));
+        }
+    }
+
+    /// The mode a "hold" failsafe goes to: AUTO.LOITER (position hold) when position control is
+    /// possible, ALTCTL otherwise.
+    fn hold_mode(&self) -> FlightMode {
+        if self.position_ready() {
+            FlightMode::Loiter
+        } else {
+            FlightMode::AltCtl
         }
     }
 
@@ -1202,6 +1745,7 @@ impl FlightControl {
             just_armed,
             just_disarmed,
             failsafe: self.failsafe,
+            horizontal: self.last_horizontal_ref,
         }
     }
 }
@@ -1236,6 +1780,7 @@ impl fmt::Display for Failsafe {
             Failsafe::GcsLoss => "GCS links lost",
             Failsafe::Tilt => "tilt envelope exceeded",
             Failsafe::Altitude => "altitude envelope exceeded",
+            Failsafe::Geofence => "home distance limit exceeded",
         })
     }
 }

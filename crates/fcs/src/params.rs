@@ -102,8 +102,24 @@ const OFF_ON: &[(i32, &str)] = &[
     (0, "off: plain backstepping, observer as monitor"),
     (1, "on: composite DOBC law"),
 ];
-const OBL_ACT: &[(i32, &str)] = &[(0, "land"), (1, "hold (ALTCTL)")];
-const DLL_ACT: &[(i32, &str)] = &[(0, "disabled"), (1, "hold (ALTCTL)"), (3, "land")];
+const OBL_ACT: &[(i32, &str)] = &[
+    (0, "land"),
+    (1, "hold position (AUTO.LOITER)"),
+    (2, "return (AUTO.RTL)"),
+];
+const DLL_ACT: &[(i32, &str)] = &[
+    (0, "disabled"),
+    (1, "hold position (AUTO.LOITER)"),
+    (2, "return (AUTO.RTL)"),
+    (3, "land"),
+];
+const GF_ACT: &[(i32, &str)] = &[
+    (0, "none"),
+    (1, "warn only"),
+    (2, "hold position (AUTO.LOITER)"),
+    (3, "return (AUTO.RTL)"),
+    (5, "land"),
+];
 const ENV_ACT: &[(i32, &str)] = &[
     (0, "warn only"),
     (1, "recover: hold level (ALTCTL)"),
@@ -155,9 +171,9 @@ params! {
     MIS_BLEND_S: "s", 0.1, 60.0, 5.0, Float, true, "Scenario trajectory mode entered in flight: the reference blends (C², quintic) from the held one into the trajectory over this time.";
 
     COM_OF_LOSS_T: "s", 0.02, 60.0, 0.3, Float, true, "Failsafe: OFFBOARD setpoint stream silent this long (autopilot clock) triggers COM_OBL_ACT.";
-    COM_OBL_ACT: "", 0.0, 1.0, 1.0, Enum(OBL_ACT), true, "Failsafe: action when the OFFBOARD stream is lost (PX4 numbering: 0 land, 1 hold).";
+    COM_OBL_ACT: "", 0.0, 2.0, 1.0, Enum(OBL_ACT), true, "Failsafe: action when the OFFBOARD stream is lost (PX4 numbering: 0 land, 1 hold position, 2 return).";
     COM_DL_LOSS_T: "s", 0.5, 300.0, 10.0, Float, true, "Failsafe: all GCS links silent this long (wall clock, measured by the autopilot) triggers NAV_DLL_ACT.";
-    NAV_DLL_ACT: "", 0.0, 3.0, 1.0, Enum(DLL_ACT), true, "Failsafe: action on GCS link loss, in the air (PX4 numbering: 0 disabled, 1 hold, 3 land).";
+    NAV_DLL_ACT: "", 0.0, 3.0, 2.0, Enum(DLL_ACT), true, "Failsafe: action on GCS link loss, in the air (PX4 numbering: 0 disabled, 1 hold position, 2 return, 3 land).";
     FS_TILT_MAX: "rad", 0.1, 1.5, std::f32::consts::FRAC_PI_3, Float, true, "Failsafe: measured tilt acos(cos φ cos θ) beyond this triggers FS_ENV_ACT. Must exceed MPC_TILTMAX_AIR.";
     FS_ALT_MAX: "m", 1.0, 10000.0, 100.0, Float, true, "Failsafe: measured altitude above home beyond this triggers FS_ENV_ACT.";
     FS_ENV_ACT: "", 0.0, 2.0, 1.0, Enum(ENV_ACT), true, "Failsafe: action when the tilt or altitude envelope is exceeded (0 warn, 1 recover by holding level, 2 land).";
@@ -170,6 +186,11 @@ params! {
     LNDMC_TRIG_S: "s", 0.0, 10.0, 0.5, Float, true, "Land detector: how long both touchdown conditions must hold.";
     LNDMC_ALT_GND: "m", 0.01, 10.0, 0.2, Float, true, "Land detector: an armed vehicle counts as in the air once it is this far above home.";
     GF_MAX_HOR_DIST: "m", 0.0, 100000.0, 0.0, Float, true, "Geofence: largest horizontal distance from home (0 = no limit).";
+    GF_ACTION: "", 0.0, 5.0, 3.0, Enum(GF_ACT), true, "Geofence: action when the vehicle is farther than GF_MAX_HOR_DIST from home, in the air (PX4 numbering: 0 none, 1 warn, 2 hold position, 3 return, 5 land). Targets beyond the limit are refused whatever this says.";
+    RTL_RETURN_ALT: "m", 0.0, 10000.0, 10.0, Float, true, "AUTO.RTL: climb to this altitude above home before flying home (kept if already higher; clamped to SHP_ALT_MAX).";
+    MPC_XY_CRUISE: "m/s", 0.1, 20.0, 5.0, Float, true, "Horizontal cruise speed of AUTO.RTL and of MAV_CMD_DO_REPOSITION when it gives no speed.";
+    MPC_XY_VEL_MAX: "m/s", 0.1, 20.0, 12.0, Float, true, "Largest horizontal speed: DO_REPOSITION speeds and OFFBOARD velocity setpoints are clamped to it.";
+    MPC_ACC_HOR: "m/s²", 0.1, 3.5, 3.0, Float, true, "Largest horizontal acceleration of the reference of AUTO.RTL and DO_REPOSITION legs (with the position loop's 3 m/s² feedback it stays inside the 35° tilt limit).";
 }
 
 /// Number of parameters (MAVLink `param_count`).
@@ -742,7 +763,7 @@ mod tests {
             ("DOBC_EN", 0.5, ParamRefusal::NotInteger),
             (
                 "NAV_DLL_ACT",
-                2.0,
+                4.0,
                 ParamRefusal::NotAllowed { options: DLL_ACT },
             ),
         ] {

@@ -369,6 +369,24 @@ impl PositionLoop {
         &self.last
     }
 
+    /// Puts the command filter at rest at the horizontal acceleration that the attitude
+    /// (φ, θ) gives at yaw ψ with vertical specific force `w_m_s2` (the exact inverse of step 4:
+    /// a_fwd = −w tan θ, a_rgt = w tan φ / cos θ, rotated to NE): a loop taking over from an
+    /// attitude reference starts at that attitude, so φd and θd do not jump. Non-finite inputs
+    /// put it at rest at zero.
+    pub fn seed_from_attitude(&mut self, roll_rad: f64, pitch_rad: f64, yaw_rad: f64, w_m_s2: f64) {
+        let a_fwd = -w_m_s2 * pitch_rad.tan();
+        let a_rgt = w_m_s2 * roll_rad.tan() / pitch_rad.cos();
+        let (s, c) = yaw_rad.sin_cos();
+        let a = [c * a_fwd - s * a_rgt, s * a_fwd + c * a_rgt];
+        let a = if a.iter().all(|v| v.is_finite()) {
+            clamp_disc(a, FEEDFORWARD_CLAMP)
+        } else {
+            [0.0; 2]
+        };
+        self.filt = [[a[0], 0.0], [a[1], 0.0]];
+    }
+
     /// One step at the sample: the reference, the measured state and the other axes' jets in,
     /// φd and θd with their derivatives out. The command filter then advances by one period
     /// with this step's command held.

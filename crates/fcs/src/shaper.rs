@@ -453,12 +453,19 @@ impl ShaperLimits {
 }
 
 /// A setpoint that was refused.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SetpointError {
     /// A value is NaN or infinite; names the field.
     NonFinite(&'static str),
     /// An attitude quaternion of (nearly) zero norm.
     DegenerateQuaternion,
+    /// A horizontal position farther from home than `GF_MAX_HOR_DIST`.
+    OutsideGeofence {
+        /// Distance from home [m].
+        dist_m: f64,
+        /// `GF_MAX_HOR_DIST` [m].
+        max_m: f64,
+    },
 }
 
 impl fmt::Display for SetpointError {
@@ -468,6 +475,10 @@ impl fmt::Display for SetpointError {
             SetpointError::DegenerateQuaternion => {
                 write!(f, "setpoint refused: quaternion norm ~0")
             }
+            SetpointError::OutsideGeofence { dist_m, max_m } => write!(
+                f,
+                "setpoint refused: x, y {dist_m:.0} m from home > GF_MAX_HOR_DIST {max_m:.0} m"
+            ),
         }
     }
 }

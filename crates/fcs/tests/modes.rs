@@ -16,10 +16,12 @@ use plant::FaultSchedule;
 fn custom_modes_use_px4_encoding_and_round_trip() {
     let expected = [
         (FlightMode::AltCtl, 0x0002_0000u32),
+        (FlightMode::PosCtl, 0x0003_0000),
         (FlightMode::Offboard, 0x0006_0000),
         (FlightMode::Takeoff, 0x0204_0000),
         (FlightMode::Loiter, 0x0304_0000),
         (FlightMode::Mission, 0x0404_0000),
+        (FlightMode::Rtl, 0x0504_0000),
         (FlightMode::Land, 0x0604_0000),
     ];
     for (mode, cm) in expected {
@@ -32,9 +34,9 @@ fn custom_modes_use_px4_encoding_and_round_trip() {
         "MANUAL is not a mode of ours"
     );
     assert_eq!(
-        FlightMode::from_custom_mode(0x0504_0000),
+        FlightMode::from_custom_mode(0x0704_0000),
         None,
-        "AUTO.RTL is not a mode of ours"
+        "AUTO.RTGS is not a mode of ours"
     );
 }
 
@@ -560,6 +562,7 @@ fn mission_started_armed_passes_the_trajectory_through_exactly() {
             sim_link_alive: true,
             gcs_silence_s: None,
             mission_reference: Some(traj),
+            horizontal: None,
         };
         let out = fc.step(&inputs, &p);
         assert!(out.armed && out.mode == FlightMode::Mission);
@@ -575,6 +578,7 @@ fn mission_started_armed_passes_the_trajectory_through_exactly() {
         sim_link_alive: true,
         gcs_silence_s: None,
         mission_reference: None,
+        horizontal: None,
     };
     let out = fc.step(&inputs, &p);
     assert_eq!(out.mode, FlightMode::AltCtl);
@@ -652,6 +656,7 @@ fn control_state_yaw_is_aligned_with_the_reference() {
             sim_link_alive: true,
             gcs_silence_s: None,
             mission_reference: None,
+            horizontal: None,
         },
         &p,
     );

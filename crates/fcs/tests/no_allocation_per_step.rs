@@ -84,6 +84,7 @@ fn mode_machine_shaper_and_detector_steps_do_not_allocate() {
                     sim_link_alive: k % 5000 != 0,
                     gcs_silence_s: Some(if k > 15_000 { 20.0 } else { 0.0 }),
                     mission_reference: None,
+                    horizontal: None,
                 },
                 &p,
             );

@@ -30,6 +30,8 @@ pub struct Sim {
     pub gcs_silence_s: Option<f64>,
     pub k: u64,
     pub sensors: Option<Sensors>,
+    /// Pass the true horizontal position and velocity to `fcs` (position-holding modes).
+    pub position: bool,
 }
 
 impl Sim {
@@ -104,6 +106,26 @@ impl Sim {
             gcs_silence_s: None,
             k: 0,
             sensors: None,
+            position: false,
+        }
+    }
+
+    /// Gives the flight control the default position loop at this loop's period and the true
+    /// horizontal state each step.
+    pub fn with_position(mut self) -> Self {
+        let pl = fcs::position::PositionLoop::new(fcs::position::PositionConfig::default(), DT)
+            .expect("default position loop");
+        self.fc.set_position_loop(pl);
+        self.position = true;
+        self
+    }
+
+    /// The true horizontal state (north, east).
+    pub fn horizontal(&self) -> fcs::position::HorizontalState {
+        let s = self.plant.truth().state;
+        fcs::position::HorizontalState {
+            pos_ne_m: [s.position_ned_m.x, s.position_ned_m.y],
+            vel_ne_m_s: [s.velocity_ned_m_s.x, s.velocity_ned_m_s.y],
         }
     }
 
@@ -144,6 +166,7 @@ impl Sim {
             sim_link_alive: self.sim_link_alive,
             gcs_silence_s: self.gcs_silence_s,
             mission_reference,
+            horizontal: self.position.then(|| self.horizontal()),
         };
         let out = self.fc.step(&inputs, &self.params);
         while let Some(n) = self.fc.pop_notice() {
