@@ -45,10 +45,12 @@ mavlink = mavutil.mavlink
 #: ``main << 16 | sub << 24`` and ``MAV_CMD_DO_SET_MODE`` takes as param2, param3.
 MODES = {
     "ALTCTL": (2, 0),
+    "POSCTL": (3, 0),
     "OFFBOARD": (6, 0),
     "AUTO.TAKEOFF": (4, 2),
     "AUTO.LOITER": (4, 3),
     "AUTO.MISSION": (4, 4),
+    "AUTO.RTL": (4, 5),
     "AUTO.LAND": (4, 6),
 }
 

@@ -65,8 +65,8 @@ def test_commands_on_the_ground_are_answered_and_refusals_say_why(vehicle):
     assert v.command(mavlink.MAV_CMD_INJECT_FAILURE, 0, 1, 1) == UNSUPPORTED, "only motors are simulated"
 
     # Commands the autopilot does not implement.
-    for cmd in (mavlink.MAV_CMD_DO_SET_SERVO, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,
-                mavlink.MAV_CMD_PREFLIGHT_CALIBRATION, mavlink.MAV_CMD_DO_REPOSITION):
+    for cmd in (mavlink.MAV_CMD_DO_SET_SERVO, mavlink.MAV_CMD_DO_MOTOR_TEST,
+                mavlink.MAV_CMD_PREFLIGHT_CALIBRATION, mavlink.MAV_CMD_DO_SET_ROI_LOCATION):
         assert v.command(cmd, 0, 0, 0, 0, 0, 0, 0) == UNSUPPORTED, cmd
     # A command id MAVLink's common dialect does not define (the Rust decoder cannot name it):
     # still answered, by number.

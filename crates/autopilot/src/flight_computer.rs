@@ -92,6 +92,10 @@ pub struct FlightComputer {
     position_front: Option<(PositionFrontEnd, PositionFrontEnd)>,
     /// AUTO.MISSION was flying at the last step.
     in_mission: bool,
+    /// The outer loop of the position-holding modes (POSCTL, AUTO.LOITER, AUTO.RTL, ...): the
+    /// scenario's position-loop configuration at the control period (`None` if it is not
+    /// valid for that period: those modes then hold attitude).
+    hold_loop: Option<fcs::position::PositionLoop>,
     start: Start,
     params: ParamStore,
     fc: Option<FlightControl>,
@@ -106,10 +110,10 @@ pub struct FlightComputer {
     last_sample_at: Option<Instant>,
     last_mode: FlightMode,
     last_armed: bool,
-    /// The last accepted setpoint of each kind (attitude, altitude/rate): when it came (wall
-    /// clock) and when it was last applied (autopilot clock). Kept per kind so that a tool
-    /// streaming both (attitude and a climb rate) keeps both alive.
-    last_setpoint: [Option<(modes::Setpoint, Instant, f64)>; 2],
+    /// The last accepted setpoint of each kind (attitude, altitude/rate, horizontal): when it
+    /// came (wall clock) and when it was last applied (autopilot clock). Kept per kind so that
+    /// a tool streaming several (attitude and a climb rate, x/y and z) keeps each alive.
+    last_setpoint: [Option<(modes::Setpoint, Instant, f64)>; 3],
     sim_watch: sim_watch::SimWatch, // reliability: flight_computer/sim_watch.rs
     /// STATUSTEXTs sent since the last [`FlightComputer::take_statustexts`] (for the flight
     /// ULog; at most `STATUSTEXT_KEPT`, later ones are not kept).
@@ -148,6 +152,7 @@ fn setpoint_kind(s: &modes::Setpoint) -> usize {
     match s {
         modes::Setpoint::Attitude { .. } => 0,
         modes::Setpoint::Altitude { .. } => 1,
+        modes::Setpoint::Horizontal { .. } => 2,
     }
 }
 
@@ -296,6 +301,8 @@ impl FlightComputer {
             trajectory: scenario.reference.clone(),
             position_front: PositionFrontEnd::for_scenario(scenario).map(|f| (f.clone(), f)),
             in_mission: false,
+            hold_loop: fcs::position::PositionLoop::new(scenario.position.config, 1.0 / rate_hz)
+                .ok(),
             start,
             params,
             fc: None,
@@ -312,7 +319,7 @@ impl FlightComputer {
                 Start::Ground => FlightMode::AltCtl,
             },
             last_armed: start == Start::Mission,
-            last_setpoint: [None; 2],
+            last_setpoint: [None; 3],
             sim_watch: sim_watch::SimWatch::default(), // reliability
             statustexts: Vec::with_capacity(STATUSTEXT_KEPT),
         }
@@ -451,6 +458,20 @@ impl FlightComputer {
                 alt_above_home_m: altitude_m,
             },
             VehicleCommand::Land => Command::Land,
+            VehicleCommand::ReturnToLaunch => Command::ReturnToLaunch,
+            VehicleCommand::Reposition {
+                pos_ne_m,
+                alt_m,
+                yaw_rad,
+                speed_m_s,
+                change_mode,
+            } => Command::Reposition {
+                pos_ne_m,
+                alt_m,
+                yaw_rad,
+                speed_m_s,
+                change_mode,
+            },
             VehicleCommand::SetMode(m) => match FlightMode::from_px4(m.main, m.sub) {
                 Some(mode) => Command::SetMode(mode),
                 None => {
@@ -508,6 +529,26 @@ impl FlightComputer {
                 yaw_rad,
                 yaw_rate_rad_s,
             },
+            Setpoint::Horizontal {
+                pos_ne_m,
+                vel_m_s,
+                body_frame,
+            } => {
+                // PX4 rotates heading-frame velocities by the measured yaw alone.
+                let yaw = self.last_state.map_or(0.0, |s| s.xi1[2]);
+                let (sn, cs) = yaw.sin_cos();
+                let vel_ne_m_s = vel_m_s.map(|[f, r]| {
+                    if body_frame {
+                        [cs * f - sn * r, sn * f + cs * r]
+                    } else {
+                        [f, r]
+                    }
+                });
+                modes::Setpoint::Horizontal {
+                    pos_ne_m,
+                    vel_ne_m_s,
+                }
+            }
         };
         match fc.setpoint(&s, self.last_t_s, &self.params) {
             Ok(_) => {
@@ -538,10 +579,8 @@ impl FlightComputer {
         let loss_s = self.params.f64(Param::COM_OF_LOSS_T);
         // Oldest first: the newest setpoint is applied last, so its fields win where both
         // kinds set one (yaw), and the stream is stamped with the newest age.
-        let order = match (&self.last_setpoint[0], &self.last_setpoint[1]) {
-            (Some((_, a, _)), Some((_, b, _))) if a > b => [1, 0],
-            _ => [0, 1],
-        };
+        let mut order = [0, 1, 2];
+        order.sort_unstable_by_key(|&i| self.last_setpoint[i].map(|(_, wall, _)| wall));
         for i in order {
             let slot = &mut self.last_setpoint[i];
             let Some((sp, wall, sim_t)) = *slot else {
@@ -603,9 +642,16 @@ impl FlightComputer {
         let (vehicle, start) = (self.vehicle, self.start);
         let mission_epoch_s = self.mission_epoch_s(t_s); // reliability: sim_watch.rs
         self.keep_offboard_stream_alive(t_s);
-        let fc = self.fc.get_or_insert_with(|| match start {
-            Start::Mission => FlightControl::new_mission_armed(&vehicle, &xi, mission_epoch_s),
-            Start::Ground => FlightControl::new(&vehicle, &xi),
+        let hold_loop = self.hold_loop;
+        let fc = self.fc.get_or_insert_with(|| {
+            let mut fc = match start {
+                Start::Mission => FlightControl::new_mission_armed(&vehicle, &xi, mission_epoch_s),
+                Start::Ground => FlightControl::new(&vehicle, &xi),
+            };
+            if let Some(pl) = hold_loop {
+                fc.set_position_loop(pl);
+            }
+            fc
         });
         // Outside AUTO.MISSION the trajectory's start is passed too: it tells `fcs` a
         // mission is available (AUTO.MISSION can be selected and is blended in from there).
@@ -641,6 +687,10 @@ impl FlightComputer {
             sim_link_alive: true,
             gcs_silence_s,
             mission_reference,
+            horizontal: Some(fcs::position::HorizontalState {
+                pos_ne_m: [state.position_ned_m.x, state.position_ned_m.y],
+                vel_ne_m_s: [state.velocity_ned_m_s.x, state.velocity_ned_m_s.y],
+            }),
         };
         let out = fc.step(&inputs, &self.params);
         if xi.is_finite() {

@@ -15,7 +15,7 @@ use mavlink::dialects::common::{
     MESSAGE_INTERVAL_DATA, MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_REQUEST_INT_DATA, MavCmd,
     MavFrame, MavMessage, MavMissionResult, MavMissionType, MavModeFlag, MavParamType, MavResult,
     PARAM_VALUE_DATA, PositionTargetTypemask, SET_ATTITUDE_TARGET_DATA,
-    SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
+    SET_POSITION_TARGET_GLOBAL_INT_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA, TIMESYNC_DATA,
 };
 use mavlink::{MavHeader, Message};
 use nalgebra::{Quaternion, UnitQuaternion};
@@ -162,6 +162,8 @@ struct LinkProto {
 struct CommandArgs {
     command: MavCmd,
     params: [f32; 7],
+    /// `COMMAND_INT`: x, y exactly (degE7 for global frames) and the frame.
+    int: Option<(i32, i32, MavFrame)>,
 }
 
 fn integer(name: &str, v: f32, range: std::ops::RangeInclusive<i64>) -> Result<i64, CommandError> {
@@ -280,6 +282,7 @@ impl GcsCore {
                     params: [
                         d.param1, d.param2, d.param3, d.param4, d.param5, d.param6, d.param7,
                     ],
+                    int: None,
                 };
                 self.command(origin, args, out)
             }
@@ -301,6 +304,7 @@ impl GcsCore {
                         0.0,
                         0.0,
                     ],
+                    int: None,
                 };
                 self.command(origin, args, out)
             }
@@ -338,6 +342,19 @@ impl GcsCore {
             ),
             MavMessage::SET_ATTITUDE_TARGET(d) => self.attitude_setpoint(origin, d, out),
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => self.position_setpoint(origin, d, out),
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) => {
+                match global_to_local_setpoint(&self.config.home, d) {
+                    Ok(local) => self.position_setpoint(origin, &local, out),
+                    Err(why) => {
+                        self.refusal_text(
+                            RefusalKind::Setpoint,
+                            &format!("SET_POSITION_TARGET refused: {why}"),
+                            out,
+                        );
+                        Disposition::Refused
+                    }
+                }
+            }
             MavMessage::TIMESYNC(d) => {
                 if d.tc1 == 0 {
                     let now_ns =
@@ -634,6 +651,12 @@ impl GcsCore {
                 Ok(Decoded::Vehicle(VehicleCommand::Takeoff { altitude_m }))
             }
             MavCmd::MAV_CMD_NAV_LAND => Ok(Decoded::Vehicle(VehicleCommand::Land)),
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => {
+                Ok(Decoded::Vehicle(VehicleCommand::ReturnToLaunch))
+            }
+            MavCmd::MAV_CMD_DO_REPOSITION => {
+                Ok(Decoded::Vehicle(decode_reposition(&self.config.home, &a)?))
+            }
             MavCmd::MAV_CMD_DO_SET_MODE => {
                 let base = integer("param1 (base mode)", p1, 0..=255)?;
                 if base & i64::from(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits()) == 0 {
@@ -886,9 +909,13 @@ impl GcsCore {
         d: &SET_POSITION_TARGET_LOCAL_NED_DATA,
         out: &mut Vec<Output>,
     ) -> Disposition {
-        match decode_position_setpoint(d) {
-            Ok(setpoint) => {
+        // Both parts are checked before either is passed on: a refused message changes nothing.
+        match decode_position_setpoint(d).and_then(|a| Ok((a, decode_horizontal_setpoint(d)?))) {
+            Ok((setpoint, horizontal)) => {
                 out.push(Output::Request(Request::Setpoint { origin, setpoint }));
+                if let Some(setpoint) = horizontal {
+                    out.push(Output::Request(Request::Setpoint { origin, setpoint }));
+                }
                 Disposition::Handled
             }
             Err(why) => {
@@ -934,6 +961,7 @@ fn command_int_args(d: &COMMAND_INT_DATA) -> CommandArgs {
         params: [
             d.param1, d.param2, d.param3, d.param4, d.x as f32, d.y as f32, d.z,
         ],
+        int: Some((d.x, d.y, d.frame)),
     }
 }
 
@@ -1059,6 +1087,241 @@ pub fn decode_position_setpoint(
         climb_rate_m_s: vz.map(|v| -v),
         yaw_rad: yaw,
         yaw_rate_rad_s: yaw_rate,
+    })
+}
+
+/// Decodes the x, y / vx, vy part of a `SET_POSITION_TARGET_LOCAL_NED` by `type_mask` as PX4
+/// reads it: x and y (`MAV_FRAME_LOCAL_NED` only) as a horizontal position, else vx and vy as a
+/// horizontal velocity (NED, or the heading frame for `MAV_FRAME_BODY_NED` /
+/// `BODY_OFFSET_NED`). The pair is used together: one of it masked and the other not is
+/// refused (PX4 would control the two axes apart; the position loop works on the NE disc).
+/// `None` when both pairs are masked out.
+pub fn decode_horizontal_setpoint(
+    d: &SET_POSITION_TARGET_LOCAL_NED_DATA,
+) -> Result<Option<Setpoint>, String> {
+    use PositionTargetTypemask as M;
+    #[allow(deprecated)]
+    let body = matches!(
+        d.coordinate_frame,
+        MavFrame::MAV_FRAME_BODY_NED | MavFrame::MAV_FRAME_BODY_OFFSET_NED
+    );
+    let pair =
+        |ix: M, iy: M, names: (&str, &str), v: (f32, f32)| -> Result<Option<[f64; 2]>, String> {
+            match (d.type_mask.contains(ix), d.type_mask.contains(iy)) {
+                (true, true) => Ok(None),
+                (false, false) => {
+                    for (name, x) in [(names.0, v.0), (names.1, v.1)] {
+                        if !x.is_finite() {
+                            return Err(format!("{name} is {x}"));
+                        }
+                    }
+                    Ok(Some([f64::from(v.0), f64::from(v.1)]))
+                }
+                _ => Err(format!(
+                    "{} and {} must be given together",
+                    names.0, names.1
+                )),
+            }
+        };
+    let pos = pair(
+        M::POSITION_TARGET_TYPEMASK_X_IGNORE,
+        M::POSITION_TARGET_TYPEMASK_Y_IGNORE,
+        ("x", "y"),
+        (d.x, d.y),
+    )?;
+    if pos.is_some() && body {
+        return Err("x, y in a body frame".into());
+    }
+    let vel = if pos.is_none() {
+        pair(
+            M::POSITION_TARGET_TYPEMASK_VX_IGNORE,
+            M::POSITION_TARGET_TYPEMASK_VY_IGNORE,
+            ("vx", "vy"),
+            (d.vx, d.vy),
+        )?
+    } else {
+        None
+    };
+    Ok(
+        (pos.is_some() || vel.is_some()).then_some(Setpoint::Horizontal {
+            pos_ne_m: pos,
+            vel_m_s: vel,
+            body_frame: body,
+        }),
+    )
+}
+
+/// Largest |latitude| [degE7].
+const LAT_MAX_E7: i64 = 900_000_000;
+/// Largest |longitude| [degE7].
+const LON_MAX_E7: i64 = 1_800_000_000;
+
+/// Checks a geodetic position [degE7], naming the fields.
+fn check_lat_lon(lat_e7: i64, lon_e7: i64, names: (&str, &str)) -> Result<(), String> {
+    if lat_e7.abs() > LAT_MAX_E7 {
+        return Err(format!(
+            "{} (latitude) = {} deg outside -90..90",
+            names.0,
+            lat_e7 as f64 * 1e-7
+        ));
+    }
+    if lon_e7.abs() > LON_MAX_E7 {
+        return Err(format!(
+            "{} (longitude) = {} deg outside -180..180",
+            names.1,
+            lon_e7 as f64 * 1e-7
+        ));
+    }
+    Ok(())
+}
+
+/// The altitude h above the NED origin of a global-frame altitude [m]: AMSL for
+/// `MAV_FRAME_GLOBAL(_INT)`, above home for `MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT)`.
+fn global_alt_m(home: &GeoOrigin, frame: MavFrame, alt_m: f64) -> Result<f64, String> {
+    #[allow(deprecated)]
+    match frame {
+        MavFrame::MAV_FRAME_GLOBAL | MavFrame::MAV_FRAME_GLOBAL_INT => {
+            Ok(alt_m - f64::from(home.alt_mm) / 1000.0)
+        }
+        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT => {
+            Ok(alt_m)
+        }
+        other => Err(format!(
+            "frame {} unsupported (GLOBAL or GLOBAL_RELATIVE_ALT)",
+            other as u8
+        )),
+    }
+}
+
+/// `MAV_CMD_DO_REPOSITION` as PX4 reads it: param1 ground speed (≤ 0 or NaN: default),
+/// param2 bit 0 `MAV_DO_REPOSITION_FLAGS_CHANGE_MODE`, param4 yaw [rad] (NaN: keep),
+/// param5/x latitude, param6/y longitude (NaN, or `INT32_MAX` in `COMMAND_INT`: keep),
+/// param7/z altitude (NaN: keep; AMSL for `COMMAND_LONG` and `MAV_FRAME_GLOBAL(_INT)`, above
+/// home for `GLOBAL_RELATIVE_ALT(_INT)`). Converted to NED around home.
+fn decode_reposition(home: &GeoOrigin, a: &CommandArgs) -> Result<VehicleCommand, CommandError> {
+    let [p1, p2, _p3, p4, p5, p6, p7] = a.params;
+    let denied = |s: String| CommandError::Denied(s);
+    let speed_m_s = if p1.is_nan() || (p1.is_finite() && p1 <= 0.0) {
+        None
+    } else if p1.is_finite() {
+        Some(f64::from(p1))
+    } else {
+        return Err(denied(format!("param1 (ground speed) = {p1}")));
+    };
+    let flags = if p2.is_nan() {
+        0
+    } else {
+        integer("param2 (flags)", p2, 0..=255)?
+    };
+    let yaw_rad = if p4.is_nan() {
+        None
+    } else if p4.is_finite() {
+        Some(f64::from(p4))
+    } else {
+        return Err(denied(format!("param4 (yaw) = {p4}")));
+    };
+    let frame = a.int.map(|(_, _, f)| f);
+    let latlon_e7 = match a.int {
+        Some((x, y, _)) if x == i32::MAX || y == i32::MAX => None,
+        Some((x, y, _)) => {
+            check_lat_lon(i64::from(x), i64::from(y), ("x", "y")).map_err(denied)?;
+            Some((x, y))
+        }
+        None => match (p5.is_nan(), p6.is_nan()) {
+            (true, true) => None,
+            (false, false) => {
+                if !(p5.is_finite() && p6.is_finite()) {
+                    return Err(denied(format!("param5, param6 = {p5}, {p6}")));
+                }
+                let (lat, lon) = (
+                    (f64::from(p5) * 1e7).round() as i64,
+                    (f64::from(p6) * 1e7).round() as i64,
+                );
+                check_lat_lon(lat, lon, ("param5", "param6")).map_err(denied)?;
+                Some((lat as i32, lon as i32))
+            }
+            _ => {
+                return Err(denied(
+                    "param5 and param6 (latitude, longitude): both or neither NaN".into(),
+                ));
+            }
+        },
+    };
+    let alt_m = if p7.is_nan() {
+        None
+    } else if p7.is_finite() && p7.abs() <= 100_000.0 {
+        let frame = frame.unwrap_or(MavFrame::MAV_FRAME_GLOBAL);
+        Some(global_alt_m(home, frame, f64::from(p7)).map_err(denied)?)
+    } else {
+        return Err(denied(format!("param7 (altitude) = {p7} m")));
+    };
+    if let Some(f) = frame {
+        // The frame matters for the altitude; check it even when the altitude is kept.
+        global_alt_m(home, f, 0.0).map_err(denied)?;
+    }
+    let pos_ne_m = latlon_e7.map(|(lat, lon)| {
+        let n = home.to_ned_m(lat, lon, home.alt_mm);
+        [n.x, n.y]
+    });
+    Ok(VehicleCommand::Reposition {
+        pos_ne_m,
+        alt_m,
+        yaw_rad,
+        speed_m_s,
+        change_mode: flags & 1 == 1,
+    })
+}
+
+/// A `SET_POSITION_TARGET_GLOBAL_INT` as the `SET_POSITION_TARGET_LOCAL_NED` it means around
+/// home (frames `MAV_FRAME_GLOBAL_INT`, AMSL, and `MAV_FRAME_GLOBAL_RELATIVE_ALT_INT`):
+/// latitude, longitude and altitude become x, y, z, the rest is kept, the mask too.
+pub fn global_to_local_setpoint(
+    home: &GeoOrigin,
+    d: &SET_POSITION_TARGET_GLOBAL_INT_DATA,
+) -> Result<SET_POSITION_TARGET_LOCAL_NED_DATA, String> {
+    use PositionTargetTypemask as M;
+    let m = d.type_mask;
+    let (mut x, mut y, mut z) = (0.0f32, 0.0f32, 0.0f32);
+    let h = if m.contains(M::POSITION_TARGET_TYPEMASK_Z_IGNORE) {
+        // The frame must still be one we read.
+        global_alt_m(home, d.coordinate_frame, 0.0)?;
+        None
+    } else if d.alt.is_finite() {
+        Some(global_alt_m(home, d.coordinate_frame, f64::from(d.alt))?)
+    } else {
+        return Err(format!("alt is {}", d.alt));
+    };
+    if let Some(h) = h {
+        z = -h as f32;
+    }
+    let xy_given = !m.contains(M::POSITION_TARGET_TYPEMASK_X_IGNORE)
+        || !m.contains(M::POSITION_TARGET_TYPEMASK_Y_IGNORE);
+    if xy_given {
+        check_lat_lon(
+            i64::from(d.lat_int),
+            i64::from(d.lon_int),
+            ("lat_int", "lon_int"),
+        )?;
+        let n = home.to_ned_m(d.lat_int, d.lon_int, home.alt_mm);
+        (x, y) = (n.x as f32, n.y as f32);
+    }
+    Ok(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: d.time_boot_ms,
+        x,
+        y,
+        z,
+        vx: d.vx,
+        vy: d.vy,
+        vz: d.vz,
+        afx: d.afx,
+        afy: d.afy,
+        afz: d.afz,
+        yaw: d.yaw,
+        yaw_rate: d.yaw_rate,
+        type_mask: d.type_mask,
+        target_system: d.target_system,
+        target_component: d.target_component,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
     })
 }
 

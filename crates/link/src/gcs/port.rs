@@ -187,6 +187,8 @@ impl Loopback {
             V::Land => 21,
             V::SetMode(_) => 176,
             V::InjectFailure(_) => 420,
+            V::ReturnToLaunch => 20,
+            V::Reposition { .. } => 192,
         };
         let origin = super::types::Origin {
             link: 0,

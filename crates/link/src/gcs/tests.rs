@@ -304,7 +304,7 @@ fn bad_parameters_are_denied_with_a_reason_and_unknown_commands_unsupported() {
     }
     for m in [
         long(MavCmd::MAV_CMD_DO_SET_SERVO, [1.0; 7]),
-        long(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [0.0; 7]),
+        long(MavCmd::MAV_CMD_PREFLIGHT_CALIBRATION, [0.0; 7]),
         // Failure units other than motors are not simulated.
         long(
             MavCmd::MAV_CMD_INJECT_FAILURE,

@@ -69,6 +69,22 @@ pub enum VehicleCommand {
     /// `MAV_CMD_INJECT_FAILURE`, to forward to the plant on the sim link; its `COMMAND_ACK`
     /// is relayed back with [`crate::gcs::ControlPort::ack`].
     InjectFailure(FailureCommand),
+    /// `MAV_CMD_NAV_RETURN_TO_LAUNCH`: AUTO.RTL.
+    ReturnToLaunch,
+    /// `MAV_CMD_DO_REPOSITION`, converted to the local NED frame around home: `None` keeps
+    /// that axis's current target (NaN on the wire, or `INT32_MAX` in `COMMAND_INT` x/y).
+    Reposition {
+        /// Target (north, east) [m].
+        pos_ne_m: Option<[f64; 2]>,
+        /// Target altitude above the NED origin, h = −z [m].
+        alt_m: Option<f64>,
+        /// Target yaw [rad] (param4, in radians as PX4 reads it).
+        yaw_rad: Option<f64>,
+        /// Ground speed [m/s] (param1; −1, 0 or NaN: the default).
+        speed_m_s: Option<f64>,
+        /// param2 bit 0, `MAV_DO_REPOSITION_FLAGS_CHANGE_MODE`: switch to AUTO.LOITER.
+        change_mode: bool,
+    },
 }
 
 /// A setpoint streamed by a ground tool (accepted in OFFBOARD; the stream also keeps OFFBOARD
@@ -93,7 +109,7 @@ pub enum Setpoint {
     },
     /// `SET_POSITION_TARGET_LOCAL_NED` (`MAV_FRAME_LOCAL_NED`; `MAV_FRAME_BODY_NED` or
     /// `BODY_OFFSET_NED` for velocities and yaw rate, vz taken as NED): the fields the
-    /// controller can follow (it controls φ, θ, ψ and h; x/y are not controlled).
+    /// controller follows for altitude and yaw; x, y and vx, vy travel in [`Setpoint::Horizontal`].
     Position {
         /// Altitude reference h = −z [m], when z is not masked out.
         altitude_m: Option<f64>,
@@ -103,6 +119,18 @@ pub enum Setpoint {
         yaw_rad: Option<f64>,
         /// Yaw-rate request [rad/s], when not masked out and yaw is.
         yaw_rate_rad_s: Option<f64>,
+    },
+    /// The x, y or vx, vy part of a `SET_POSITION_TARGET_LOCAL_NED` or
+    /// `SET_POSITION_TARGET_GLOBAL_INT`, when not masked out (sent after its
+    /// [`Setpoint::Position`] part). A position wins over a velocity.
+    Horizontal {
+        /// (north, east) from the NED origin [m].
+        pos_ne_m: Option<[f64; 2]>,
+        /// Velocity [m/s]: (north, east), or (forward, right) when `body_frame`.
+        vel_m_s: Option<[f64; 2]>,
+        /// The velocity is in the heading frame (`MAV_FRAME_BODY_NED` / `BODY_OFFSET_NED`),
+        /// which PX4 rotates by the yaw alone.
+        body_frame: bool,
     },
 }
 
