@@ -184,3 +184,47 @@ def test_offboard_velocity_climbs_at_the_rate_then_holds_and_turns_at_a_yaw_rate
     assert abs(tel.position().relative_altitude_m - h_stop) < 0.01
     offboard.stop()
     until(lambda: tel.flight_mode() == FlightMode.HOLD, 5, "HOLD after offboard stop")
+
+
+def test_goto_location_offboard_north_east_then_return_to_launch(system):
+    """Action.goto_location (DO_REPOSITION: AUTO.LOITER at the point), offboard set_position_ned
+    with north/east and set_velocity_ned with vx/vy (the position loop), then
+    Action.return_to_launch (AUTO.RTL): lands near home and disarms."""
+    action, tel, offboard = Action(system), Telemetry(system), Offboard(system)
+    until(lambda: tel.health().is_armable, 10, "armable")
+    action.set_takeoff_altitude(3.0)
+    action.arm()
+    until(tel.armed, 5, "armed")
+    action.takeoff()
+    until(lambda: tel.flight_mode() == FlightMode.ALTCTL and tel.in_air(), 40, "ALTCTL after takeoff")
+
+    def ne():
+        p = tel.position_velocity_ned().position
+        return p.north_m, p.east_m
+
+    def near(n, e, tol):
+        return lambda: math.hypot(ne()[0] - n, ne()[1] - e) < tol
+
+    # 8 m north of home at 4 m (AMSL altitude, as MAVSDK sends it).
+    lat = HOME[0] + math.degrees(8.0 / 6_371_000.0)
+    action.goto_location(lat, HOME[1], HOME[2] + 4.0, float("nan"))
+    until(lambda: tel.flight_mode() == FlightMode.HOLD, 5, "HOLD (AUTO.LOITER) after goto_location")
+    # Tolerance 0.1 m: the pymavlink go-to ends within 2 cm (docs/ground-station.md).
+    until(near(8.0, 0.0, 0.1), 60, lambda: f"at 8 m north: {ne()}")
+    until(lambda: abs(tel.position().relative_altitude_m - 4.0) < 0.1, 30, "4 m")
+
+    offboard.set_position_ned(PositionNedYaw(2.0, 6.0, -4.0, 0.0))
+    offboard.start()
+    until(lambda: tel.flight_mode() == FlightMode.OFFBOARD, 5, "OFFBOARD")
+    until(near(2.0, 6.0, 0.1), 60, lambda: f"at (2, 6): {ne()}")
+    offboard.set_velocity_ned(VelocityNedYaw(0.0, -1.0, 0.0, 0.0))
+    until(lambda: abs(tel.velocity_ned().east_m_s + 1.0) < 0.05, 30, lambda: f"1 m/s west: {tel.velocity_ned()}")
+    offboard.stop()
+    until(lambda: tel.flight_mode() == FlightMode.HOLD, 5, "HOLD after offboard stop")
+
+    action.return_to_launch()
+    until(lambda: tel.flight_mode() == FlightMode.RETURN_TO_LAUNCH, 5, "RETURN_TO_LAUNCH")
+    until(lambda: not tel.armed(), 120, "disarmed after the return")
+    n, e = ne()
+    # The goal is 0.5 m from home; the pymavlink RTL test measures < 1 cm.
+    assert math.hypot(n, e) < 0.5, (n, e)

@@ -125,9 +125,10 @@ def test_posctl_holds_position_through_a_30_percent_motor_loss(vehicle):
     df = v.df()
     drift = max(math.hypot(p.x - n0, p.y - e0) for p in v.since(m, "LOCAL_POSITION_NED"))
     print(f"POSCTL: DF {df}, drift {drift:.4f} m")
-    # Felt: motor 1's estimated loss (30 % of its ≈ 4.9 N hover force; measured ≈ −1.5 N).
+    # Felt: motor 1's estimated loss (30 % of its force; measured −2.11 N, the others < 1e-6 N).
     assert df[0] < -1.0 and all(abs(x) < 0.5 for x in df[1:]), df
-    # Handled: measured drift 2 cm in the fcs closed-loop test at 1 kHz; bound 10 cm here.
+    # Handled: measured drift 2.0 cm over the 8 s after the loss (as in the fcs closed-loop
+    # test); bound 10 cm.
     assert drift < 0.10, drift
     assert v.mode() == "POSCTL"
 

@@ -307,7 +307,8 @@ fn offboard_stream_liveness_is_kept_on_the_wall_clock_when_the_sim_runs_faster()
     // Silent for longer than COM_OF_LOSS_T (0.3 s) of wall time and of autopilot time: lost.
     std::thread::sleep(std::time::Duration::from_millis(400));
     sim.run_s(0.5);
-    assert_eq!(sim.last().mode, Px4Mode::ALTCTL);
+    // COM_OBL_ACT 1: hold position (AUTO.LOITER).
+    assert_eq!(sim.last().mode, Px4Mode::new(4, 3));
     assert!(
         sim.texts()
             .iter()

@@ -185,8 +185,9 @@ fn offboard_stream_lost_falls_back_to_hold_within_half_a_second() {
         })
         .expect("no offboard-loss failsafe");
     let delay = text.at.saturating_duration_since(last);
+    // COM_OBL_ACT 1: hold position, AUTO.LOITER (4/3).
     let hold = gcs.wait_for(Duration::from_secs(2), |m| {
-        mode(m).is_some_and(|m| m.0 == 2)
+        mode(m).is_some_and(|m| (m.0, m.1) == (4, 3))
     });
     // The timeout runs on the autopilot clock (a flight timer, sim time in lockstep): measure
     // it there, from the telemetry's time stamps around the two events (50 Hz ATTITUDE: the
@@ -194,7 +195,7 @@ fn offboard_stream_lost_falls_back_to_hold_within_half_a_second() {
     let (sent_ms, _) = clock_around(&gcs, last);
     let (_, fired_ms) = clock_around(&gcs, text.at);
     let delay_sim_ms = f64::from(fired_ms.unwrap() - sent_ms.unwrap());
-    assert!(hold.is_some(), "not back in ALTCTL");
+    assert!(hold.is_some(), "not holding position in AUTO.LOITER");
     // It holds where the setpoints took it.
     let end = Instant::now() + Duration::from_secs(2);
     while Instant::now() < end {
@@ -210,7 +211,7 @@ fn offboard_stream_lost_falls_back_to_hold_within_half_a_second() {
     };
     eprintln!(
         "offboard stream lost: \"{}\" {delay_sim_ms:.0} ms of autopilot time ({:.0} ms wall) after the last \
-         setpoint (COM_OF_LOSS_T = 0.3 s); then ALTCTL, altitude within {:.1} mm of the 3 m setpoint over 2 s",
+         setpoint (COM_OF_LOSS_T = 0.3 s); then AUTO.LOITER, altitude within {:.1} mm of the 3 m setpoint over 2 s",
         status_text(t),
         delay.as_secs_f64() * 1e3,
         worst * 1e3
