@@ -1162,14 +1162,14 @@ fn check_lat_lon(lat_e7: i64, lon_e7: i64, names: (&str, &str)) -> Result<(), St
         return Err(format!(
             "{} (latitude) = {} deg outside -90..90",
             names.0,
-            lat_e7 as f64 * 1e-7
+            lat_e7 as f64 / 1e7
         ));
     }
     if lon_e7.abs() > LON_MAX_E7 {
         return Err(format!(
             "{} (longitude) = {} deg outside -180..180",
             names.1,
-            lon_e7 as f64 * 1e-7
+            lon_e7 as f64 / 1e7
         ));
     }
     Ok(())

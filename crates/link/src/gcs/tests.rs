@@ -1512,3 +1512,205 @@ fn a_command_id_the_dialect_does_not_know_is_answered_unsupported_by_number() {
         Parsed::Frame(_)
     ));
 }
+
+#[test]
+fn horizontal_setpoints_take_x_y_or_vx_vy_by_type_mask_and_refuse_half_pairs() {
+    use super::core::decode_horizontal_setpoint as decode;
+    use PositionTargetTypemask as M;
+    let sp = |mask: M, frame: MavFrame, x: f32, y: f32, vx: f32, vy: f32| {
+        SET_POSITION_TARGET_LOCAL_NED_DATA {
+            x,
+            y,
+            vx,
+            vy,
+            type_mask: mask,
+            coordinate_frame: frame,
+            ..Default::default()
+        }
+    };
+    let ned = MavFrame::MAV_FRAME_LOCAL_NED;
+    let ignore_v = M::POSITION_TARGET_TYPEMASK_VX_IGNORE
+        | M::POSITION_TARGET_TYPEMASK_VY_IGNORE
+        | M::POSITION_TARGET_TYPEMASK_VZ_IGNORE;
+    let ignore_p = M::POSITION_TARGET_TYPEMASK_X_IGNORE
+        | M::POSITION_TARGET_TYPEMASK_Y_IGNORE
+        | M::POSITION_TARGET_TYPEMASK_Z_IGNORE;
+    // set_position_ned north/east.
+    assert_eq!(
+        decode(&sp(ignore_v, ned, 2.0, 6.0, 9.0, 9.0)),
+        Ok(Some(Setpoint::Horizontal {
+            pos_ne_m: Some([2.0, 6.0]),
+            vel_m_s: None,
+            body_frame: false
+        }))
+    );
+    // set_velocity_ned vx/vy.
+    assert_eq!(
+        decode(&sp(ignore_p, ned, 9.0, 9.0, 0.5, -1.0)),
+        Ok(Some(Setpoint::Horizontal {
+            pos_ne_m: None,
+            vel_m_s: Some([0.5, -1.0]),
+            body_frame: false
+        }))
+    );
+    // Everything horizontal masked: no horizontal part (altitude-only setpoints as before).
+    assert_eq!(
+        decode(&sp(ignore_p | ignore_v, ned, 0.0, 0.0, 0.0, 0.0)),
+        Ok(None)
+    );
+    // Refusals name the field.
+    assert_eq!(
+        decode(&sp(ignore_v, ned, f32::NAN, 1.0, 0.0, 0.0)),
+        Err("x is NaN".into())
+    );
+    assert_eq!(
+        decode(&sp(
+            ignore_v | M::POSITION_TARGET_TYPEMASK_Y_IGNORE,
+            ned,
+            1.0,
+            0.0,
+            0.0,
+            0.0
+        )),
+        Err("x and y must be given together".into())
+    );
+    #[allow(deprecated)]
+    let body = MavFrame::MAV_FRAME_BODY_NED;
+    assert_eq!(
+        decode(&sp(ignore_v, body, 1.0, 1.0, 0.0, 0.0)),
+        Err("x, y in a body frame".into())
+    );
+    // A refused horizontal part refuses the whole message: no request at all.
+    let mut c = core(1);
+    let mut d = sp(ignore_v, ned, f32::NAN, 1.0, 0.0, 0.0);
+    d.target_system = 1;
+    d.target_component = 1;
+    let (disp, out) = run(&mut c, MavMessage::SET_POSITION_TARGET_LOCAL_NED(d));
+    assert_eq!(disp, Disposition::Refused);
+    assert!(requests(&out).is_empty());
+}
+
+#[test]
+fn reposition_and_return_to_launch_are_decoded_around_home_and_bad_fields_named() {
+    let mut c = core(1);
+    let home = crate::sim::GeoOrigin::PX4_SITL_HOME;
+    // COMMAND_INT, MAV_FRAME_GLOBAL, 10 m north of home (degE7 exact), 4 m above it (AMSL).
+    let north_e7 = (10.0f64 / 6_371_000.0).to_degrees() * 1e7;
+    let x = home.lat_e7 + north_e7.round() as i32;
+    let m = MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+        param1: -1.0,
+        param2: 1.0,
+        param3: 0.0,
+        param4: NAN,
+        x,
+        y: home.lon_e7,
+        z: 492.0,
+        command: MavCmd::MAV_CMD_DO_REPOSITION,
+        target_system: 1,
+        target_component: 1,
+        frame: MavFrame::MAV_FRAME_GLOBAL,
+        current: 0,
+        autocontinue: 0,
+    });
+    let (_, out) = run(&mut c, m);
+    let [
+        VehicleCommand::Reposition {
+            pos_ne_m: Some(p),
+            alt_m: Some(h),
+            yaw_rad: None,
+            speed_m_s: None,
+            change_mode: true,
+        },
+    ] = vehicle_commands(&out)[..]
+    else {
+        panic!("{out:?}")
+    };
+    // degE7 resolution is 1.1 cm in latitude.
+    assert!((p[0] - 10.0).abs() < 0.011 && p[1].abs() < 1e-9, "{p:?}");
+    assert!((h - 4.0).abs() < 1e-9);
+    // NaN latitude and longitude keep the point, NaN altitude keeps the altitude.
+    let (_, out) = run(
+        &mut c,
+        long(
+            MavCmd::MAV_CMD_DO_REPOSITION,
+            [-1.0, 1.0, 0.0, NAN, NAN, NAN, NAN],
+        ),
+    );
+    assert_eq!(
+        vehicle_commands(&out),
+        vec![VehicleCommand::Reposition {
+            pos_ne_m: None,
+            alt_m: None,
+            yaw_rad: None,
+            speed_m_s: None,
+            change_mode: true
+        }]
+    );
+    let (_, out) = run(&mut c, long(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [0.0; 7]));
+    assert_eq!(vehicle_commands(&out), vec![VehicleCommand::ReturnToLaunch]);
+    for (p, want) in [
+        (
+            [-1.0, 1.0, 0.0, NAN, 95.0, 8.5, 490.0],
+            "DO_REPOSITION: param5 (latitude) = 95 deg outside -90..90",
+        ),
+        (
+            [-1.0, 1.0, 0.0, NAN, 47.0, -181.0, 490.0],
+            "DO_REPOSITION: param6 (longitude) = -181 deg outside -180..180",
+        ),
+        (
+            [-1.0, 1.0, 0.0, NAN, NAN, 8.5, 490.0],
+            "DO_REPOSITION: param5 and param6 (latitude, longitude): both or neither NaN",
+        ),
+        (
+            [-1.0, 1.0, 0.0, f32::INFINITY, NAN, NAN, NAN],
+            "DO_REPOSITION: param4 (yaw) = inf",
+        ),
+        (
+            [-1.0, 1.0, 0.0, NAN, NAN, NAN, f32::INFINITY],
+            "DO_REPOSITION: param7 (altitude) = inf m",
+        ),
+    ] {
+        let (d, out) = run(&mut c, long(MavCmd::MAV_CMD_DO_REPOSITION, p));
+        assert_eq!(d, Disposition::Refused, "{p:?}");
+        assert_eq!(acks(&out)[0].1, MavResult::MAV_RESULT_DENIED);
+        assert_eq!(texts(&out), vec![want.to_string()]);
+        assert!(requests(&out).is_empty());
+    }
+}
+
+#[test]
+#[allow(deprecated)] // the _INT frames are what MAVSDK and QGroundControl send
+fn global_int_position_targets_map_to_local_ned_around_home() {
+    use PositionTargetTypemask as M;
+    let home = crate::sim::GeoOrigin::PX4_SITL_HOME;
+    let d = SET_POSITION_TARGET_GLOBAL_INT_DATA {
+        lat_int: home.lat_e7,
+        lon_int: home.lon_e7 + 1000,
+        alt: 5.0,
+        type_mask: M::POSITION_TARGET_TYPEMASK_VX_IGNORE
+            | M::POSITION_TARGET_TYPEMASK_VY_IGNORE
+            | M::POSITION_TARGET_TYPEMASK_VZ_IGNORE
+            | M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+        coordinate_frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        ..Default::default()
+    };
+    let local = super::core::global_to_local_setpoint(&home, &d).unwrap();
+    let east = home
+        .to_ned_m(home.lat_e7, home.lon_e7 + 1000, home.alt_mm)
+        .y;
+    assert!(local.x.abs() < 1e-6 && (f64::from(local.y) - east).abs() < 1e-4);
+    assert_eq!(local.z, -5.0);
+    let mut bad = d.clone();
+    bad.lat_int = 910_000_000;
+    assert_eq!(
+        super::core::global_to_local_setpoint(&home, &bad).unwrap_err(),
+        "lat_int (latitude) = 91 deg outside -90..90"
+    );
+    bad = d;
+    bad.coordinate_frame = MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT;
+    assert!(
+        super::core::global_to_local_setpoint(&home, &bad)
+            .unwrap_err()
+            .contains("unsupported")
+    );
+}
