@@ -97,6 +97,10 @@ pub struct FlightComputer {
     /// Added to the mission's yaw reference: the heading at arming minus the scenario's
     /// initial heading, so a plant that starts facing elsewhere is not given a yaw step [rad].
     yaw_offset_rad: f64,
+    /// The outer loop of the position-holding modes (POSCTL, AUTO.LOITER, AUTO.RTL, ...): the
+    /// scenario's position-loop configuration at the control period (`None` if it is not
+    /// valid for that period: those modes then hold attitude).
+    hold_loop: Option<fcs::position::PositionLoop>,
     start: Start,
     params: ParamStore,
     fc: Option<FlightControl>,
@@ -111,10 +115,10 @@ pub struct FlightComputer {
     last_sample_at: Option<Instant>,
     last_mode: FlightMode,
     last_armed: bool,
-    /// The last accepted setpoint of each kind (attitude, altitude/rate): when it came (wall
-    /// clock) and when it was last applied (autopilot clock). Kept per kind so that a tool
-    /// streaming both (attitude and a climb rate) keeps both alive.
-    last_setpoint: [Option<(modes::Setpoint, Instant, f64)>; 2],
+    /// The last accepted setpoint of each kind (attitude, altitude/rate, horizontal): when it
+    /// came (wall clock) and when it was last applied (autopilot clock). Kept per kind so that
+    /// a tool streaming several (attitude and a climb rate, x/y and z) keeps each alive.
+    last_setpoint: [Option<(modes::Setpoint, Instant, f64)>; 3],
     sim_watch: sim_watch::SimWatch, // reliability: flight_computer/sim_watch.rs
     /// STATUSTEXTs sent since the last [`FlightComputer::take_statustexts`] (for the flight
     /// ULog; at most `STATUSTEXT_KEPT`, later ones are not kept).
@@ -153,6 +157,7 @@ fn setpoint_kind(s: &modes::Setpoint) -> usize {
     match s {
         modes::Setpoint::Attitude { .. } => 0,
         modes::Setpoint::Altitude { .. } => 1,
+        modes::Setpoint::Horizontal { .. } => 2,
     }
 }
 
@@ -273,6 +278,8 @@ impl FlightComputer {
             in_mission: false,
             initial_yaw_rad: scenario.initial.xi1[2],
             yaw_offset_rad: 0.0,
+            hold_loop: fcs::position::PositionLoop::new(scenario.position.config, 1.0 / rate_hz)
+                .ok(),
             start,
             params,
             fc: None,
@@ -289,7 +296,7 @@ impl FlightComputer {
                 Start::Ground => FlightMode::AltCtl,
             },
             last_armed: start == Start::Mission,
-            last_setpoint: [None; 2],
+            last_setpoint: [None; 3],
             sim_watch: sim_watch::SimWatch::default(), // reliability
             statustexts: Vec::with_capacity(STATUSTEXT_KEPT),
         }
@@ -428,6 +435,20 @@ impl FlightComputer {
                 alt_above_home_m: altitude_m,
             },
             VehicleCommand::Land => Command::Land,
+            VehicleCommand::ReturnToLaunch => Command::ReturnToLaunch,
+            VehicleCommand::Reposition {
+                pos_ne_m,
+                alt_m,
+                yaw_rad,
+                speed_m_s,
+                change_mode,
+            } => Command::Reposition {
+                pos_ne_m,
+                alt_m,
+                yaw_rad,
+                speed_m_s,
+                change_mode,
+            },
             VehicleCommand::SetMode(m) => match FlightMode::from_px4(m.main, m.sub) {
                 Some(mode) => Command::SetMode(mode),
                 None => {
@@ -485,6 +506,26 @@ impl FlightComputer {
                 yaw_rad,
                 yaw_rate_rad_s,
             },
+            Setpoint::Horizontal {
+                pos_ne_m,
+                vel_m_s,
+                body_frame,
+            } => {
+                // PX4 rotates heading-frame velocities by the measured yaw alone.
+                let yaw = self.last_state.map_or(0.0, |s| s.xi1[2]);
+                let (sn, cs) = yaw.sin_cos();
+                let vel_ne_m_s = vel_m_s.map(|[f, r]| {
+                    if body_frame {
+                        [cs * f - sn * r, sn * f + cs * r]
+                    } else {
+                        [f, r]
+                    }
+                });
+                modes::Setpoint::Horizontal {
+                    pos_ne_m,
+                    vel_ne_m_s,
+                }
+            }
         };
         match fc.setpoint(&s, self.last_t_s, &self.params) {
             Ok(_) => {
@@ -515,10 +556,8 @@ impl FlightComputer {
         let loss_s = self.params.f64(Param::COM_OF_LOSS_T);
         // Oldest first: the newest setpoint is applied last, so its fields win where both
         // kinds set one (yaw), and the stream is stamped with the newest age.
-        let order = match (&self.last_setpoint[0], &self.last_setpoint[1]) {
-            (Some((_, a, _)), Some((_, b, _))) if a > b => [1, 0],
-            _ => [0, 1],
-        };
+        let mut order = [0, 1, 2];
+        order.sort_unstable_by_key(|&i| self.last_setpoint[i].map(|(_, wall, _)| wall));
         for i in order {
             let slot = &mut self.last_setpoint[i];
             let Some((sp, wall, sim_t)) = *slot else {
@@ -583,9 +622,16 @@ impl FlightComputer {
             self.yaw_offset_rad = yaw_offset(xi.xi1[2], self.initial_yaw_rad); // armed now
         }
         self.keep_offboard_stream_alive(t_s);
-        let fc = self.fc.get_or_insert_with(|| match start {
-            Start::Mission => FlightControl::new_mission_armed(&vehicle, &xi, mission_epoch_s),
-            Start::Ground => FlightControl::new(&vehicle, &xi),
+        let hold_loop = self.hold_loop;
+        let fc = self.fc.get_or_insert_with(|| {
+            let mut fc = match start {
+                Start::Mission => FlightControl::new_mission_armed(&vehicle, &xi, mission_epoch_s),
+                Start::Ground => FlightControl::new(&vehicle, &xi),
+            };
+            if let Some(pl) = hold_loop {
+                fc.set_position_loop(pl);
+            }
+            fc
         });
         // Outside AUTO.MISSION the trajectory's start is passed too: it tells `fcs` a
         // mission is available (AUTO.MISSION can be selected and is blended in from there).
@@ -625,6 +671,10 @@ impl FlightComputer {
             sim_link_alive: true,
             gcs_silence_s,
             mission_reference,
+            horizontal: Some(fcs::position::HorizontalState {
+                pos_ne_m: [state.position_ned_m.x, state.position_ned_m.y],
+                vel_ne_m_s: [state.velocity_ned_m_s.x, state.velocity_ned_m_s.y],
+            }),
         };
         let out = fc.step(&inputs, &self.params);
         if out.just_armed {
