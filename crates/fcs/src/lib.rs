@@ -12,6 +12,7 @@
 //! | [`modes`] | flight modes (PX4 custom-mode encoding), arming, takeoff/land, failsafes |
 //! | [`text`] | fixed-capacity status texts (`STATUSTEXT`) |
 //! | [`position`] | the outer position loop: NE position error → φd, θd with exact ξ̇1d, ξ̈1d (command-filtered, tilt-limited) |
+//! | [`recovery_switch`] | the switch to three rotors on a complete loss (detector and estimate → `dobc::recovery::Recovery`), shared by `sil batch` and the autopilot |
 //! | [`waypoints`] | straight legs with a C⁴ speed profile, and waypoint sequencing (acceptance radius, hold) |
 //!
 //! One control step of the autopilot, in order:
@@ -25,6 +26,7 @@ pub mod detector;
 pub mod modes;
 pub mod params;
 pub mod position;
+pub mod recovery_switch;
 pub mod shaper;
 pub mod text;
 pub mod waypoints;

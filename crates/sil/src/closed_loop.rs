@@ -19,9 +19,11 @@
 
 use crate::record::{RunRecord, Sample};
 use dobc::kinematics::paper_state;
-use dobc::recovery::{Recovery, RecoveryGains, RecoveryTarget, YawDrag};
+use dobc::recovery::{RecoveryGains, YawDrag};
 use dobc::{Dobc, Gains, Law, Model, Reference, State};
 use fcs::detector::{DetectorParams, FaultDetector};
+use fcs::recovery_switch::RecoverySwitch;
+pub use fcs::recovery_switch::{RECOVERY_LOSS_FRACTION, RECOVERY_PERSIST_S, RecoveryStatus};
 use plant::Plant;
 use plant::sensors::Sensors;
 use scenario::{PositionFrontEnd, Scenario};
@@ -94,34 +96,23 @@ impl ClosedLoop {
         let detector_params =
             DetectorParams::from_params(&fcs::params::ParamStore::new(), vehicle.hover_force_n());
         self.recovery = Some(RecoveryHook {
-            vehicle,
-            drag,
-            gains,
             detector: FaultDetector::new(),
             detector_params,
-            detected_s: None,
-            total_since: None,
-            switch: None,
-            target_ne_m: None,
-            force_n: None,
+            switch: RecoverySwitch::new(vehicle, drag, gains),
         });
         self
     }
 
     /// The recovery's timeline so far (`None` without [`ClosedLoop::with_recovery`]).
     pub fn recovery_status(&self) -> Option<RecoveryStatus> {
-        self.recovery.as_ref().map(|h| RecoveryStatus {
-            detected_s: h.detected_s,
-            switched_s: h.switch.as_ref().map(|(t, _)| *t),
-            lost_motor: h.switch.as_ref().map(|(_, r)| r.roles().lost),
-        })
+        self.recovery.as_ref().map(|h| h.switch.status())
     }
 
     /// Horizontal position (north, east) [m] the recovery holds; without one it holds where
     /// the vehicle was at the switch.
     pub fn set_recovery_target_ne(&mut self, ne_m: [f64; 2]) {
         if let Some(h) = &mut self.recovery {
-            h.target_ne_m = Some(ne_m);
+            h.switch.set_target_ne(ne_m);
         }
     }
 
@@ -189,7 +180,7 @@ impl ClosedLoop {
         let force_n = self
             .recovery
             .as_ref()
-            .and_then(|h| h.force_n)
+            .and_then(|h| h.switch.force_n().copied())
             .unwrap_or(self.controller.last().force_n);
         self.plant.step(self.dt_s, &force_n);
         self.k += 1;
@@ -207,46 +198,19 @@ impl ClosedLoop {
     }
 }
 
-/// The fraction of its command a flagged motor's estimated loss must reach before the recovery
-/// takes over: a loss this large leaves no yaw-balanced hover on a quad.
-pub const RECOVERY_LOSS_FRACTION: f64 = 0.9;
-
-/// How long the observer's estimate alone must say "total loss" on one motor (and not on the
-/// others) before the recovery takes over [s].
-pub const RECOVERY_PERSIST_S: f64 = 0.02;
-
-/// When the recovery noticed and took over.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RecoveryStatus {
-    /// First time the detector flagged a motor [s].
-    pub detected_s: Option<f64>,
-    /// Time the relaxed-hover controller took over [s].
-    pub switched_s: Option<f64>,
-    /// The motor it flies without (0-based).
-    pub lost_motor: Option<usize>,
-}
-
-/// The detector, the switch and the recovery controller beside the law.
+/// The detector beside the law and the shared switch ([`fcs::recovery_switch`], the one the
+/// autopilot flies).
 #[derive(Debug)]
 struct RecoveryHook {
-    vehicle: dobc::Vehicle,
-    drag: YawDrag,
-    gains: RecoveryGains,
     detector: FaultDetector,
     detector_params: DetectorParams,
-    detected_s: Option<f64>,
-    /// The motor whose estimate says "total loss" and since when.
-    total_since: Option<(usize, f64)>,
-    switch: Option<(f64, Recovery)>,
-    target_ne_m: Option<[f64; 2]>,
-    /// The forces to hold over the next step once switched.
-    force_n: Option<dobc::Vec4>,
+    switch: RecoverySwitch,
 }
 
 impl RecoveryHook {
-    /// Updates the detector with the law's step; once switched, the recovery's output.
-    /// The recovery controller reads the plant's truth (the scenario's state noise is not
-    /// applied to it: no quaternion noise model exists yet).
+    /// Updates the detector with the law's step (until the switch); once switched, the
+    /// recovery's output. The recovery controller reads the plant's truth (the scenario's state
+    /// noise is not applied to it: no quaternion noise model exists yet).
     fn step(
         &mut self,
         t_s: f64,
@@ -254,52 +218,12 @@ impl RecoveryHook {
         h_ref_m: f64,
         truth: &dobc::kinematics::RigidState,
     ) -> Option<dobc::recovery::RecoveryOutput> {
-        if self.switch.is_none() {
+        if !self.switch.switched() {
             self.detector
                 .update(t_s, &status.df_hat, &status.force_n, &self.detector_params);
-            let flagged = self.detector.flagged();
-            if self.detected_s.is_none() && flagged.iter().any(|f| *f) {
-                self.detected_s = Some(t_s);
-            }
-            // The estimate's own path: motor i's estimated loss −ΔF̂ᵢ has stayed at or above
-            // RECOVERY_LOSS_FRACTION of its command for RECOVERY_PERSIST_S while every other
-            // motor's stays below a third of its own. Faster than the detector's flag (which
-            // also waits for FD_TRIG_S on a low-passed estimate): a lost rotor's corner drops
-            // with nothing that can lift it until the spin builds up, so every millisecond
-            // before the switch is tilt to recover from (docs/math.md).
-            let df = &status.df_hat;
-            let cmd = &status.force_n;
-            let total = |i: usize| -df[i] >= RECOVERY_LOSS_FRACTION * cmd[i].max(1e-9);
-            let quiet = |i: usize| df[i].abs() < cmd[i].max(1e-9) / 3.0;
-            let candidate = (0..4).find(|&i| total(i) && (0..4).all(|j| j == i || quiet(j)));
-            match (candidate, self.total_since) {
-                (Some(i), Some((j, _))) if i == j => {}
-                (Some(i), _) => self.total_since = Some((i, t_s)),
-                (None, _) => self.total_since = None,
-            }
-            let by_estimate = self
-                .total_since
-                .filter(|(_, since)| t_s - since >= RECOVERY_PERSIST_S - 1e-9)
-                .map(|(i, _)| i);
-            let loss = self.detector.loss_n();
-            let by_flag = (0..4)
-                .find(|&i| flagged[i] && loss[i] >= RECOVERY_LOSS_FRACTION * cmd[i].max(1e-9));
-            let lost = by_estimate.or(by_flag);
-            if let Some(i) = lost
-                && let Ok(r) = Recovery::new(self.vehicle, self.drag, i, self.gains)
-            {
-                let p = truth.position_ned_m;
-                self.target_ne_m.get_or_insert([p.x, p.y]);
-                self.switch = Some((t_s, r));
-            }
         }
-        let (_, r) = self.switch.as_ref()?;
-        let ne = self.target_ne_m.unwrap_or_default();
-        let mut position_ned_m = truth.position_ned_m;
-        (position_ned_m.x, position_ned_m.y, position_ned_m.z) = (ne[0], ne[1], -h_ref_m);
-        let out = r.step(truth, &RecoveryTarget { position_ned_m });
-        self.force_n = Some(out.force_n);
-        Some(out)
+        self.switch
+            .step(t_s, status, &self.detector, h_ref_m, truth)
     }
 }
 
