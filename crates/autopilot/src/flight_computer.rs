@@ -14,7 +14,10 @@
 //!    limiting); disarmed: zero force, observer not advanced (it restarts with ΔF̂ = 0 on
 //!    arming);
 //! 3. [`fcs::detector::FaultDetector::update`] on ΔF̂ → `STATUSTEXT` and the `SYS_STATUS`
-//!    motor-outputs bit;
+//!    motor-outputs bit; with a `[recovery]` scenario, [`fcs::recovery_switch::RecoverySwitch`]
+//!    (the switch `sil batch` flies) watches it, and once a motor is lost hands the rotors to
+//!    the relaxed-hover controller on the received state (a `STATUSTEXT` says so, the lost
+//!    motor stays flagged, `NAMED_VALUE_INT` `RECOVERY` names it);
 //! 4. a [`link::gcs::Snapshot`] for the telemetry streams when one is due (autopilot clock).
 //!
 //! Between steps, [`FlightComputer::poll`] drains what the ground stations asked (never
@@ -30,6 +33,7 @@ use dobc::{Dobc, Law, Model, State, StepStatus, Vec4, Vehicle};
 use fcs::detector::{DetectorParams, FaultDetector};
 use fcs::modes::{self, Command, FlightControl, FlightMode, Inputs, Refusal};
 use fcs::params::{Param, ParamStore};
+use fcs::recovery_switch::RecoverySwitch;
 use link::gcs::{
     ControlPort, LandedState, Px4Mode, Request, Setpoint, Severity, Snapshot, SystemState, Ticket,
     VehicleCommand,
@@ -98,6 +102,8 @@ pub struct FlightComputer {
     dobc: Option<Dobc>,
     detector: FaultDetector,
     detector_params: DetectorParams,
+    /// Complete-loss recovery, when the scenario has a `[recovery]` section.
+    recovery: Option<RecoverySwitch>,
     port: Option<ControlPort>,
     pending_injections: VecDeque<(Ticket, Instant)>,
     last_status: StepStatus,
@@ -301,6 +307,7 @@ impl FlightComputer {
             fc: None,
             dobc: None,
             detector: FaultDetector::new(),
+            recovery: recovery_switch(scenario),
             port,
             pending_injections: VecDeque::new(),
             last_status: StepStatus::default(),
@@ -343,9 +350,23 @@ impl FlightComputer {
         }
     }
 
-    /// The fault detector's flag per motor.
+    /// The fault detector's flag per motor; a motor the recovery flies without stays flagged.
     pub fn motor_flagged(&self) -> [bool; 4] {
-        self.detector.flagged()
+        let mut f = self.detector.flagged();
+        if let Some(m) = self.recovery_lost_motor() {
+            f[m] = true;
+        }
+        f
+    }
+
+    /// The motor (0-based) the relaxed-hover recovery flies without, once it has taken over.
+    pub fn recovery_lost_motor(&self) -> Option<usize> {
+        self.recovery.as_ref().and_then(|r| r.status().lost_motor)
+    }
+
+    /// The recovery's timeline (`None`: the scenario has no `[recovery]`).
+    pub fn recovery_status(&self) -> Option<fcs::recovery_switch::RecoveryStatus> {
+        self.recovery.as_ref().map(RecoverySwitch::status)
     }
 
     /// The STATUSTEXTs sent since the last call, oldest first.
@@ -659,8 +680,11 @@ impl FlightComputer {
         if out.just_armed {
             dobc.reset_observer(&out.control_state);
             self.detector.reset();
+            if let Some(r) = self.recovery.as_mut() {
+                r.reset();
+            }
         }
-        let status = if out.armed {
+        let mut status = if out.armed {
             dobc.step(&out.control_state, &out.reference)
         } else {
             StepStatus {
@@ -669,7 +693,10 @@ impl FlightComputer {
                 ..StepStatus::default()
             }
         };
-        if out.armed {
+        let switched = self.recovery.as_ref().is_some_and(RecoverySwitch::switched);
+        if out.armed && !switched {
+            // Once the recovery flies, the law's observer is fed forces the rotors are no
+            // longer asked for: its estimate is not watched any more (as in `sil batch`).
             let events =
                 self.detector
                     .update(t_s, &status.df_hat, &status.force_n, &self.detector_params);
@@ -679,6 +706,9 @@ impl FlightComputer {
             }
         } else if out.just_disarmed {
             self.detector.reset();
+        }
+        if out.armed {
+            self.recovery_step(t_s, state, &out, position.as_ref(), &mut status);
         }
         self.last_status = status;
         self.last_mode = out.mode;
@@ -704,6 +734,39 @@ impl FlightComputer {
         }
     }
 
+    /// The recovery switch after the law's step: once it has taken over, its forces replace
+    /// the law's in `status` (what the rotors are asked for, logged and sent). The position it
+    /// holds is the position loop's target while AUTO.MISSION flies one, else where the vehicle
+    /// was at the switch; the altitude is the reference's.
+    fn recovery_step(
+        &mut self,
+        t_s: f64,
+        state: &RigidState,
+        out: &modes::Outputs,
+        position: Option<&scenario::PositionSample>,
+        status: &mut StepStatus,
+    ) {
+        let Some(r) = self.recovery.as_mut() else {
+            return;
+        };
+        if let Some(p) = position.filter(|_| out.mode == FlightMode::Mission) {
+            r.set_target_ne(p.reference.pos_ne_m);
+        }
+        let was = r.switched();
+        let Some(o) = r.step(t_s, status, &self.detector, out.reference.pos[3], state) else {
+            return;
+        };
+        status.force_n = o.force_n;
+        status.saturated = o.saturated;
+        if !was && let Some(m) = r.status().lost_motor {
+            let text = fcs::text::Text::format(format_args!(
+                "motor {}: lost, yaw given up, holding position",
+                m + 1
+            ));
+            self.status(Severity::Critical, &text);
+        }
+    }
+
     fn publish(
         &mut self,
         t_s: f64,
@@ -714,13 +777,20 @@ impl FlightComputer {
     ) {
         let t_us = time_usec(t_s);
         let sensors_ok = self.sim_link_alive(); // reliability: stale state is unhealthy
+        let flagged = self.motor_flagged();
+        let recovery = match &self.recovery {
+            None => link::gcs::RecoveryState::Unavailable,
+            Some(r) => match r.status().lost_motor {
+                None => link::gcs::RecoveryState::Watching,
+                Some(m) => link::gcs::RecoveryState::ThreeRotors { lost_motor: m },
+            },
+        };
         let Some(port) = self.port.as_mut() else {
             return;
         };
         if !port.snapshot_due(t_us) {
             return;
         }
-        let flagged = self.detector.flagged();
         let prearm_ok = self
             .fc
             .as_ref()
@@ -777,8 +847,25 @@ impl FlightComputer {
                 status.df_hat[3],
             ],
             motor_fault: flagged,
+            recovery,
             sim_rx_dropped: self.sim_watch.counts.0,
             sim_rx_refused: self.sim_watch.counts.1,
         });
+    }
+}
+
+/// The recovery switch of a scenario with a `[recovery]` section (rigid body only: validated
+/// by `scenario`), assuming the plant's rotational damping, as `sil batch` builds it.
+fn recovery_switch(scenario: &Scenario) -> Option<RecoverySwitch> {
+    match (scenario.recovery, &scenario.plant) {
+        (Some(gains), scenario::PlantKind::RigidBody(o)) => Some(RecoverySwitch::new(
+            scenario.vehicle,
+            dobc::recovery::YawDrag {
+                linear_n_m_s_rad: o.angular_damping_n_m_s_rad.into(),
+                quadratic_n_m_s2_rad2: o.angular_drag_n_m_s2_rad2.into(),
+            },
+            gains,
+        )),
+        _ => None,
     }
 }

@@ -462,3 +462,75 @@ fn an_attitude_scenario_logs_no_position_loop() {
     let steps = fly_mission("paper", 0.1);
     assert!(steps.iter().all(|s| s.position.is_none()));
 }
+
+#[test]
+fn a_lost_rotor_switches_to_three_rotors_and_tells_the_ground() {
+    // `scenarios/lost-rotor-recovery.toml` as `sil run` flies it (armed in AUTO.MISSION), with
+    // a ground-station port: motor 1 stops at 10 s.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/lost-rotor-recovery.toml");
+    let scenario = Scenario::load(&path).unwrap();
+    let (params, _) = initial_params(&scenario, Law::Dobc);
+    let (port, mut gcs) = Loopback::new(20_000);
+    let mut fc = FlightComputer::new(
+        &scenario,
+        scenario.rate_hz,
+        params,
+        Start::Mission,
+        Some(port),
+    );
+    let mut plant = scenario.build_plant();
+    let (mut events, mut snapshots, mut f1_after_n) = (Vec::new(), Vec::new(), 0.0f64);
+    let n = (11.0 / scenario.dt_s).round() as u64;
+    for k in 0..=n {
+        let t = k as f64 * scenario.dt_s;
+        let s = fc.step(t, &plant.truth().state);
+        plant.step(scenario.dt_s, &s.status.force_n);
+        events.extend(gcs.events());
+        snapshots.extend(gcs.snapshots().into_iter().map(|s| (t, s)));
+        if t > 10.2 {
+            f1_after_n = f1_after_n.max(s.status.force_n[0]);
+        }
+    }
+    // Felt: the plant's motor 1 gives nothing after the onset.
+    assert_eq!(plant.truth().force_applied_n[0], 0.0);
+    // The switch: motor 1, within 0.15 s of the onset (`sil batch`: 0.114 s).
+    let st = fc.recovery_status().expect("the scenario has [recovery]");
+    assert_eq!(st.lost_motor, Some(0));
+    let after_s = st.switched_s.unwrap() - 10.0;
+    assert!(
+        (0.0..0.15).contains(&after_s),
+        "switched {after_s} s after the onset"
+    );
+    assert_eq!(f1_after_n, 0.0, "motor 1 is not commanded once switched");
+    assert_eq!(fc.motor_flagged(), [true, false, false, false]);
+    // Told: one text, the recovery state and the motor fault in the telemetry.
+    let texts: Vec<String> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::StatusText { text, .. } => Some(text.as_str().to_owned()),
+            _ => None,
+        })
+        .collect();
+    let lost: Vec<_> = texts.iter().filter(|t| t.contains("lost")).collect();
+    assert_eq!(
+        lost,
+        ["motor 1: lost, yaw given up, holding position"],
+        "{texts:?}"
+    );
+    let before: Vec<_> = snapshots.iter().filter(|(t, _)| *t < 10.0).collect();
+    assert!(!before.is_empty());
+    assert!(
+        before
+            .iter()
+            .all(|(_, s)| s.recovery == link::gcs::RecoveryState::Watching && s.motors_healthy())
+    );
+    let (_, last) = snapshots.last().unwrap();
+    assert_eq!(
+        last.recovery,
+        link::gcs::RecoveryState::ThreeRotors { lost_motor: 0 }
+    );
+    assert!(!last.motors_healthy());
+    assert_eq!(last.system_state, link::gcs::SystemState::Critical);
+    assert_eq!(last.force_cmd_n[0], 0.0);
+}

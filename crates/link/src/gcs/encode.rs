@@ -12,13 +12,17 @@ use mavlink::dialects::common::{
     GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA,
     MavAutopilot, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavProtocolCapability,
     MavSeverity, MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MavVtolState,
-    NAMED_VALUE_FLOAT_DATA, POSITION_TARGET_LOCAL_NED_DATA, PositionTargetTypemask,
-    STATUSTEXT_DATA, SYS_STATUS_DATA,
+    NAMED_VALUE_FLOAT_DATA, NAMED_VALUE_INT_DATA, POSITION_TARGET_LOCAL_NED_DATA,
+    PositionTargetTypemask, STATUSTEXT_DATA, SYS_STATUS_DATA,
 };
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// Names of the fault-estimate telemetry, motors 1..4.
 pub const FAULT_ESTIMATE_NAMES: [&str; 4] = ["DF1", "DF2", "DF3", "DF4"];
+
+/// Name of the recovery's `NAMED_VALUE_INT`, sent with the fault estimate when the vehicle has
+/// a recovery ([`super::types::RecoveryState::value`]).
+pub const RECOVERY_NAME: &str = "RECOVERY";
 
 /// `flight_sw_version` of `AUTOPILOT_VERSION`: the crate version as PX4 encodes it
 /// (major << 24 | minor << 16 | patch << 8 | type, type 0 = development).
@@ -393,6 +397,13 @@ pub fn telemetry(
             for (name, v) in FAULT_ESTIMATE_NAMES.iter().zip(s.df_hat_n) {
                 push(named_value_float(name, v, t_ms));
             }
+            if let Some(value) = s.recovery.value() {
+                push(MavMessage::NAMED_VALUE_INT(NAMED_VALUE_INT_DATA {
+                    time_boot_ms: t_ms,
+                    value,
+                    name: RECOVERY_NAME.into(),
+                }));
+            }
         }
         Stream::HomePosition => push(home_position(home, s.time_us)),
     }
@@ -546,6 +557,32 @@ mod tests {
         assert!(sys_status_health(&s).contains(motor));
         s.motor_fault[1] = true;
         assert!(!sys_status_health(&s).contains(motor));
+        // With a recovery: RECOVERY after the four estimates, 0 watching, N without motor N.
+        for (state, value) in [
+            (super::super::types::RecoveryState::Watching, 0),
+            (
+                super::super::types::RecoveryState::ThreeRotors { lost_motor: 2 },
+                3,
+            ),
+        ] {
+            s.recovery = state;
+            let mut out = Vec::new();
+            telemetry(
+                Stream::FaultEstimate,
+                &s,
+                &GeoOrigin::PX4_SITL_HOME,
+                CommFigures::default(),
+                |m| out.push(m),
+            );
+            assert_eq!(out.len(), 5);
+            match &out[4] {
+                MavMessage::NAMED_VALUE_INT(d) => {
+                    assert_eq!(d.name.to_str().unwrap(), RECOVERY_NAME);
+                    assert_eq!((d.value, d.time_boot_ms), (value, 12_345));
+                }
+                m => panic!("{m:?}"),
+            }
+        }
         // No geofence: not present, not enabled, healthy (whatever else fails).
         let fence = MavSysStatusSensor::MAV_SYS_STATUS_GEOFENCE;
         assert!(sys_status_health(&s).contains(fence) && !sensors_present().contains(fence));

@@ -44,7 +44,8 @@ mod tests;
 
 pub use self::core::{CoreConfig, Dest, Disposition, GcsCore, Output};
 pub use encode::{
-    FAULT_ESTIMATE_NAMES, command_name, heartbeat, inject_failure_command_id, named_value_float,
+    FAULT_ESTIMATE_NAMES, RECOVERY_NAME, command_name, heartbeat, inject_failure_command_id,
+    named_value_float,
 };
 pub use hub::{Gcs, GcsConfig, GcsCounters, LinkCounters, PeerTable};
 pub use mode::{
@@ -58,6 +59,6 @@ pub use report::{InputTotals, summary_line};
 pub use signing::{SigningKey, SigningKeyError};
 pub use streams::{STREAMS, Stream, StreamDef};
 pub use types::{
-    Event, LandedState, Origin, Request, Setpoint, Severity, Snapshot, SystemState, Ticket,
-    VehicleCommand,
+    Event, LandedState, Origin, RecoveryState, Request, Setpoint, Severity, Snapshot, SystemState,
+    Ticket, VehicleCommand,
 };

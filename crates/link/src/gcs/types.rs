@@ -207,6 +207,38 @@ pub enum SystemState {
     Emergency,
 }
 
+/// The lost-rotor recovery, as the ground sees it (`NAMED_VALUE_INT` [`RECOVERY_NAME`] with the
+/// fault estimate: 0 watching, N flying on three rotors without motor N; not sent when
+/// unavailable).
+///
+/// [`RECOVERY_NAME`]: crate::gcs::encode::RECOVERY_NAME
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RecoveryState {
+    /// The vehicle has no recovery (its scenario has no `[recovery]` section).
+    #[default]
+    Unavailable,
+    /// Four rotors; the switch watches for a lost one.
+    Watching,
+    /// Flying on three rotors, yaw given up (relaxed hover).
+    ThreeRotors {
+        /// The lost motor (0-based).
+        lost_motor: usize,
+    },
+}
+
+impl RecoveryState {
+    /// The telemetry value: `None` unavailable, 0 watching, lost motor + 1 on three rotors.
+    pub fn value(&self) -> Option<i32> {
+        match *self {
+            RecoveryState::Unavailable => None,
+            RecoveryState::Watching => Some(0),
+            RecoveryState::ThreeRotors { lost_motor } => {
+                Some(i32::try_from(lost_motor).map_or(i32::MAX, |m| m.saturating_add(1)))
+            }
+        }
+    }
+}
+
 /// Everything the telemetry streams report, as the control loop saw it at `time_us`
 /// (autopilot clock: sim time in lockstep). Published by the control loop when
 /// [`crate::gcs::ControlPort::snapshot_due`] says so; plain data, `Copy`, no allocation.
@@ -252,6 +284,8 @@ pub struct Snapshot {
     pub df_hat_n: [f64; 4],
     /// Per motor: the fault detector flags it.
     pub motor_fault: [bool; 4],
+    /// The lost-rotor recovery.
+    pub recovery: RecoveryState,
     /// What the sim link dropped at framing and refused by validation so far (reliability:
     /// sent to the ground as `NAMED_VALUE_INT` `SIM_DROP` / `SIM_INVAL` when they move).
     pub sim_rx_dropped: u64,
@@ -282,6 +316,7 @@ impl Default for Snapshot {
             force_max_n: 1.0,
             df_hat_n: [0.0; 4],
             motor_fault: [false; 4],
+            recovery: RecoveryState::Unavailable,
             sim_rx_dropped: 0,
             sim_rx_refused: 0,
         }
