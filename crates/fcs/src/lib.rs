@@ -13,6 +13,7 @@
 //! | [`text`] | fixed-capacity status texts (`STATUSTEXT`) |
 //! | [`position`] | the outer position loop: NE position error → φd, θd with exact ξ̇1d, ξ̈1d (command-filtered, tilt-limited) |
 //! | [`mission`] | uploaded mission items (MAVLink numbering), their validation and the plan in local NED |
+//! | [`recovery_switch`] | the switch to three rotors on a complete loss (detector and estimate → `dobc::recovery::Recovery`), shared by `sil batch` and the autopilot |
 //! | [`waypoints`] | straight legs with a C⁴ speed profile, and waypoint sequencing (acceptance radius, hold) |
 //!
 //! One control step of the autopilot, in order:
@@ -27,6 +28,7 @@ pub mod mission;
 pub mod modes;
 pub mod params;
 pub mod position;
+pub mod recovery_switch;
 pub mod shaper;
 pub mod text;
 pub mod waypoints;
