@@ -264,7 +264,7 @@ impl Default for RecoveryGains {
             altitude_omega_rad_s: 2.0,
             axis_rate_1_s: 8.0,
             rate_bandwidth_1_s: 40.0,
-            tilt_max_rad: 0.35,
+            tilt_max_rad: 0.6,
         }
     }
 }
@@ -274,6 +274,198 @@ impl Default for RecoveryGains {
 pub struct RecoveryTarget {
     /// Target position, NED \[m\].
     pub position_ned_m: Vector3<f64>,
+}
+
+/// A reference with feed-forward for [`Recovery::step_reference`]: NED position \[m\],
+/// velocity \[m/s\] and acceleration \[m/s²\].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecoveryReference {
+    /// Position, NED \[m\].
+    pub position_ned_m: Vector3<f64>,
+    /// Velocity feed-forward, NED \[m/s\].
+    pub velocity_ned_m_s: Vector3<f64>,
+    /// Acceleration feed-forward, NED \[m/s²\].
+    pub acceleration_ned_m_s2: Vector3<f64>,
+}
+
+impl RecoveryReference {
+    /// Hold `target` (both feed-forwards zero).
+    pub fn hold(target: &RecoveryTarget) -> Self {
+        Self {
+            position_ned_m: target.position_ned_m,
+            velocity_ned_m_s: Vector3::zeros(),
+            acceleration_ned_m_s2: Vector3::zeros(),
+        }
+    }
+}
+
+/// How the spinning vehicle comes down (see [`Landing`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LandingGains {
+    /// Descent rate above `flare_alt_m` \[m/s\].
+    pub descent_rate_m_s: f64,
+    /// Below this altitude the descent slows to `touchdown_rate_m_s` \[m\].
+    pub flare_alt_m: f64,
+    /// Descent rate from the flare to the ground: the touchdown speed aimed at \[m/s\].
+    pub touchdown_rate_m_s: f64,
+    /// Landed (motors stopped) once the altitude has stayed at or below this, with a vertical
+    /// speed under 0.1 m/s, for `landed_time_s` \[m\].
+    pub landed_alt_m: f64,
+    /// See `landed_alt_m` \[s\].
+    pub landed_time_s: f64,
+}
+
+impl Default for LandingGains {
+    fn default() -> Self {
+        Self {
+            descent_rate_m_s: 0.5,
+            flare_alt_m: 1.0,
+            touchdown_rate_m_s: 0.3,
+            landed_alt_m: 0.05,
+            landed_time_s: 0.2,
+        }
+    }
+}
+
+/// What the recovery is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RecoveryPhase {
+    /// Spinning hover at the target.
+    Hold,
+    /// Descending over the target's horizontal position.
+    Landing,
+    /// On the ground, rotors stopped.
+    Landed,
+}
+
+/// The landing phase of the recovery: on [`Landing::command`] the altitude reference descends
+/// from where the vehicle is at `descent_rate_m_s`, then below `flare_alt_m` at
+/// `touchdown_rate_m_s` on to the ground (and on below it, so the thrust keeps falling until
+/// contact), with the velocity as feed-forward, over the hold target's north and east; once the
+/// vehicle has stayed on the ground (`landed_alt_m`, `landed_time_s`) the rotors stop. Pure and
+/// allocation-free; the state it keeps is the command time and altitude and the landed time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Landing {
+    gains: LandingGains,
+    /// Time \[s\] and altitude \[m\] of the command.
+    commanded: Option<(f64, f64)>,
+    /// Since when the vehicle has been on the ground \[s\].
+    low_since_s: Option<f64>,
+    landed_s: Option<f64>,
+}
+
+impl Landing {
+    /// A landing phase not yet commanded. Refuses rates and altitudes that are not finite and
+    /// positive (`RecoveryError::Gain`).
+    pub fn new(gains: LandingGains) -> Result<Self, RecoveryError> {
+        let named = [
+            ("descent_rate_m_s", gains.descent_rate_m_s),
+            ("flare_alt_m", gains.flare_alt_m),
+            ("touchdown_rate_m_s", gains.touchdown_rate_m_s),
+            ("landed_alt_m", gains.landed_alt_m),
+            ("landed_time_s", gains.landed_time_s),
+        ];
+        for (name, v) in named {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(RecoveryError::Gain(name));
+            }
+        }
+        Ok(Self {
+            gains,
+            commanded: None,
+            low_since_s: None,
+            landed_s: None,
+        })
+    }
+
+    /// Its gains.
+    pub fn gains(&self) -> &LandingGains {
+        &self.gains
+    }
+
+    /// Start descending at `t_s` from altitude `alt_m` (`−z`). A second command is ignored.
+    pub fn command(&mut self, t_s: f64, alt_m: f64) {
+        if self.commanded.is_none() && t_s.is_finite() && alt_m.is_finite() {
+            self.commanded = Some((t_s, alt_m));
+        }
+    }
+
+    /// When the landing was commanded \[s\].
+    pub fn commanded_s(&self) -> Option<f64> {
+        self.commanded.map(|(t, _)| t)
+    }
+
+    /// When the rotors stopped on the ground \[s\].
+    pub fn landed_s(&self) -> Option<f64> {
+        self.landed_s
+    }
+
+    /// Hold, landing or landed.
+    pub fn phase(&self) -> RecoveryPhase {
+        match (self.commanded, self.landed_s) {
+            (_, Some(_)) => RecoveryPhase::Landed,
+            (Some(_), None) => RecoveryPhase::Landing,
+            (None, None) => RecoveryPhase::Hold,
+        }
+    }
+
+    /// The descent's altitude \[m\] and climb rate \[m/s\] `tau_s` after a command at `alt0_m`.
+    pub fn profile(&self, alt0_m: f64, tau_s: f64) -> (f64, f64) {
+        let g = &self.gains;
+        let tau = tau_s.max(0.0);
+        // Time to reach the flare at the descent rate (0 when commanded below it).
+        let t_flare = ((alt0_m - g.flare_alt_m) / g.descent_rate_m_s).max(0.0);
+        if tau < t_flare {
+            (alt0_m - g.descent_rate_m_s * tau, -g.descent_rate_m_s)
+        } else {
+            let start = alt0_m.min(g.flare_alt_m);
+            (
+                start - g.touchdown_rate_m_s * (tau - t_flare),
+                -g.touchdown_rate_m_s,
+            )
+        }
+    }
+
+    /// One step of `recovery` at `t_s` in state `s`: hold `hold` until commanded, then descend
+    /// over its north and east, then the rotors stopped (all four 0 N) once landed.
+    pub fn step(
+        &mut self,
+        recovery: &Recovery,
+        t_s: f64,
+        s: &RigidState,
+        hold: &RecoveryTarget,
+    ) -> RecoveryOutput {
+        let Some((t0, alt0)) = self.commanded else {
+            return recovery.step(s, hold);
+        };
+        let alt = -s.position_ned_m.z;
+        if self.landed_s.is_none() {
+            let low = alt <= self.gains.landed_alt_m && s.velocity_ned_m_s.z.abs() < 0.1;
+            match (low, self.low_since_s) {
+                (true, None) => self.low_since_s = Some(t_s),
+                (false, _) => self.low_since_s = None,
+                _ => {}
+            }
+            if let Some(since) = self.low_since_s
+                && t_s - since >= self.gains.landed_time_s - 1e-9
+            {
+                self.landed_s = Some(t_s);
+            }
+        }
+        if self.landed_s.is_some() {
+            return RecoveryOutput {
+                force_n: Vec4::zeros(),
+                saturated: [false; 4],
+                axis_desired_ned: -Vector3::z(),
+                axis_error_rad: f64::NAN,
+            };
+        }
+        let (h_ref, climb_ref) = self.profile(alt0, t_s - t0);
+        let mut reference = RecoveryReference::hold(hold);
+        reference.position_ned_m.z = -h_ref;
+        reference.velocity_ned_m_s.z = -climb_ref;
+        recovery.step_reference(s, &reference)
+    }
 }
 
 /// One step's output.
@@ -373,6 +565,13 @@ impl Recovery {
     /// One control step in state `s` toward `target`. Allocation-free; a non-finite state gives
     /// the equilibrium forces.
     pub fn step(&self, s: &RigidState, target: &RecoveryTarget) -> RecoveryOutput {
+        self.step_reference(s, &RecoveryReference::hold(target))
+    }
+
+    /// One control step in state `s` along `reference` (position with velocity and
+    /// acceleration feed-forward, e.g. a descent). [`Recovery::step`] is this with both
+    /// feed-forwards zero. Allocation-free; a non-finite state gives the equilibrium forces.
+    pub fn step_reference(&self, s: &RigidState, reference: &RecoveryReference) -> RecoveryOutput {
         let v = &self.vehicle;
         let g = &self.gains;
         let n_bar = self.equilibrium.axis_frd;
@@ -390,12 +589,14 @@ impl Recovery {
         }
         // Outer loop: desired acceleration (critically damped PD per axis), horizontal part
         // limited by the tilt limit.
-        let e = target.position_ned_m - s.position_ned_m;
+        let e = reference.position_ned_m - s.position_ned_m;
+        let ev = s.velocity_ned_m_s - reference.velocity_ned_m_s;
+        let ff = &reference.acceleration_ned_m_s2;
         let (wp, wa) = (g.position_omega_rad_s, g.altitude_omega_rad_s);
         let mut acc = Vector3::new(
-            wp * wp * e.x - 2.0 * wp * s.velocity_ned_m_s.x,
-            wp * wp * e.y - 2.0 * wp * s.velocity_ned_m_s.y,
-            wa * wa * e.z - 2.0 * wa * s.velocity_ned_m_s.z,
+            wp * wp * e.x - 2.0 * wp * ev.x + ff.x,
+            wp * wp * e.y - 2.0 * wp * ev.y + ff.y,
+            wa * wa * e.z - 2.0 * wa * ev.z + ff.z,
         );
         acc.z = acc.z.clamp(-0.5 * v.gravity_m_s2, 0.5 * v.gravity_m_s2);
         let horiz = acc.x.hypot(acc.y);
@@ -429,6 +630,11 @@ impl Recovery {
         let tau = self.inertia.component_mul(&wdot)
             + w.cross(&self.inertia.component_mul(&w))
             + self.drag.torque_n_m(&w);
+        // Each force limited to [0, F_max] on its own. A collective-first desaturation (keep
+        // f_Σ, then the neighbours' torque, then the opposite rotor's) was measured worse:
+        // drift 3.44 m instead of 2.03 m, because the neighbours held at F_max while the
+        // opposite rotor is clipped at 0 are what spins the body up (yaw torque k (f₃ + f₄)),
+        // and the spin is what gives the tilt authority back (docs/math.md).
         let demand = self.allocate(f_sum, tau.x, tau.y);
         let mut force_n = demand;
         let mut saturated = [false; 4];
@@ -456,7 +662,7 @@ mod tests {
     use super::*;
     use crate::vehicle::Vehicle;
 
-    /// PX4 SIH-like quad X with the thrust-to-weight and yaw drag of `scenarios/lost-rotor-recovery.toml`.
+    /// PX4 SIH-like quad X with the thrust-to-weight and yaw drag of `scenarios/lost-rotor.toml`.
     fn sih() -> (Vehicle, YawDrag) {
         let v = Vehicle {
             mass_kg: 1.0,

@@ -112,6 +112,12 @@ pub const METRIC_PATHS: &[&str] = &[
     "position.mission.cross_track_m.max_abs",
     "position.mission.post_fault_cross_track_m.rms",
     "position.mission.post_fault_cross_track_m.max_abs",
+    "recovery.hold_h_max_abs_m",
+    "recovery.airborne_after_loss_s",
+    "recovery.landed",
+    "recovery.touchdown_speed_m_s",
+    "recovery.landing_error_m",
+    "recovery.touchdown_s",
 ];
 
 /// How the vehicle is flown horizontally.
@@ -281,6 +287,21 @@ pub struct Scenario {
     /// Complete-loss recovery (`[recovery]`): when the fault detector isolates a rotor that has
     /// lost (nearly) all its thrust, fly the relaxed hover on the other three. `None`: never.
     pub recovery: Option<dobc::recovery::RecoveryGains>,
+    /// The recovery's landing (`[recovery]` `land_at_s`, `land_after_s`, descent keys);
+    /// `Some` whenever `recovery` is.
+    pub recovery_landing: Option<RecoveryLanding>,
+}
+
+/// When and how the recovery lands (`[recovery]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecoveryLanding {
+    /// The descent profile.
+    pub gains: dobc::recovery::LandingGains,
+    /// The land command of the scenario's timeline (`land_at_s`) [s]; it takes effect once
+    /// the recovery has switched.
+    pub at_s: Option<f64>,
+    /// Failsafe: land this long after the switch without a command (`land_after_s`) [s].
+    pub after_switch_s: Option<f64>,
 }
 
 impl Scenario {

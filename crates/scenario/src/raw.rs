@@ -293,4 +293,9 @@ pub(crate) struct RawRecovery {
     pub axis_rate_1_s: Option<f64>,
     pub rate_bandwidth_1_s: Option<f64>,
     pub tilt_max_rad: Option<f64>,
+    pub land_at_s: Option<f64>,
+    pub land_after_s: Option<f64>,
+    pub descent_rate_m_s: Option<f64>,
+    pub flare_alt_m: Option<f64>,
+    pub touchdown_rate_m_s: Option<f64>,
 }

@@ -206,7 +206,10 @@ fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
     let faults = faults(ctx, raw.fault.unwrap_or_default(), duration_s)?;
     let (noise, seed) = noise(ctx, raw.noise)?;
     let criteria = criteria(ctx, raw.criteria.unwrap_or_default())?;
-    let recovery = recovery(ctx, raw.recovery, &vehicle, &plant)?;
+    let (recovery, recovery_landing) = match recovery(ctx, raw.recovery, &vehicle, &plant)? {
+        Some((g, l)) => (Some(g), Some(l)),
+        None => (None, None),
+    };
 
     Ok(Scenario {
         name,
@@ -231,6 +234,7 @@ fn validate(ctx: &Ctx<'_>, raw: RawScenario) -> Result<Scenario> {
         output,
         criteria,
         recovery,
+        recovery_landing,
     })
 }
 
@@ -241,8 +245,8 @@ fn recovery(
     raw: Option<RawRecovery>,
     vehicle: &Vehicle,
     plant: &PlantKind,
-) -> Result<Option<dobc::recovery::RecoveryGains>> {
-    use dobc::recovery::{Recovery, RecoveryError, RecoveryGains, YawDrag};
+) -> Result<Option<(dobc::recovery::RecoveryGains, crate::RecoveryLanding)>> {
+    use dobc::recovery::{Landing, LandingGains, Recovery, RecoveryError, RecoveryGains, YawDrag};
     let Some(raw) = raw else { return Ok(None) };
     let RawRecoveryMethod::RelaxedHover = raw.method;
     let PlantKind::RigidBody(o) = plant else {
@@ -283,7 +287,49 @@ fn recovery(
             ));
         }
     }
-    Ok(Some(gains))
+    let dl = LandingGains::default();
+    let positive = |name: &str, v: Option<f64>, d: f64| -> Result<f64> {
+        v.map_or(Ok(d), |x| ctx.positive(&format!("recovery.{name}"), x))
+    };
+    let landing_gains = LandingGains {
+        descent_rate_m_s: positive(
+            "descent_rate_m_s",
+            raw.descent_rate_m_s,
+            dl.descent_rate_m_s,
+        )?,
+        flare_alt_m: positive("flare_alt_m", raw.flare_alt_m, dl.flare_alt_m)?,
+        touchdown_rate_m_s: positive(
+            "touchdown_rate_m_s",
+            raw.touchdown_rate_m_s,
+            dl.touchdown_rate_m_s,
+        )?,
+        ..dl
+    };
+    Landing::new(landing_gains)
+        .map_err(|e| ctx.err("recovery", Problem::OutOfRange, e.to_string()))?;
+    let time = |name: &str, v: Option<f64>| -> Result<Option<f64>> {
+        match v {
+            None => Ok(None),
+            Some(x) => {
+                let key = format!("recovery.{name}");
+                let x = ctx.finite(&key, x)?;
+                if x < 0.0 {
+                    return Err(ctx.err(
+                        &key,
+                        Problem::OutOfRange,
+                        format!("must be ≥ 0 s, got {x}"),
+                    ));
+                }
+                Ok(Some(x))
+            }
+        }
+    };
+    let landing = crate::RecoveryLanding {
+        gains: landing_gains,
+        at_s: time("land_at_s", raw.land_at_s)?,
+        after_switch_s: time("land_after_s", raw.land_after_s)?,
+    };
+    Ok(Some((gains, landing)))
 }
 
 fn vehicle(ctx: &Ctx<'_>, raw: Option<RawVehicle>) -> Result<Vehicle> {

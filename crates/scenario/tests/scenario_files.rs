@@ -42,7 +42,8 @@ fn every_file_in_scenarios_loads_and_is_named_after_its_file() {
             "hover",
             "hover-position",
             "lost-rotor",
-            "lost-rotor-recovery",
+            "lost-rotor-paper",
+            "lost-rotor-x-lag-noise",
             "noisy",
             "paper",
             "saturation",
@@ -95,7 +96,7 @@ fn saturation_loss_needs_more_than_f_max_in_transient_but_not_in_steady_state() 
 
 #[test]
 fn lost_rotor_is_a_total_loss_with_no_tracking_criterion() {
-    let s = load("lost-rotor");
+    let s = load("lost-rotor-paper");
     let [e] = s.faults.events() else {
         panic!("one fault expected")
     };
@@ -158,6 +159,7 @@ fn every_file_builds_its_plant_at_its_initial_state() {
         "abrupt-fault",
         "saturation",
         "lost-rotor",
+        "lost-rotor-paper",
         "noisy",
         "x-frame",
     ] {
@@ -221,17 +223,27 @@ fn gusty_files_blow_8_m_s_with_gusts_to_12_and_only_gusty_loss_has_a_fault() {
 
 #[test]
 fn recovery_is_refused_on_the_paper_vehicle_and_named() {
-    // The paper vehicle in lost-rotor.toml has no rotational damping: nothing bounds the spin.
+    // The paper vehicle in lost-rotor-paper.toml has no rotational damping: nothing bounds the
+    // spin.
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios");
-    let text = std::fs::read_to_string(dir.join("lost-rotor.toml")).expect("lost-rotor.toml");
+    let text =
+        std::fs::read_to_string(dir.join("lost-rotor-paper.toml")).expect("lost-rotor-paper.toml");
     let text = format!("{text}\n[recovery]\nmethod = \"relaxed_hover\"\nopposite_share = 0.3\n");
-    let e = Scenario::from_toml_str(&text, "lost-rotor.toml").expect_err("refused");
+    let e = Scenario::from_toml_str(&text, "lost-rotor-paper.toml").expect_err("refused");
     let msg = e.to_string();
     assert!(
         msg.contains("`recovery`") && msg.contains("no relaxed hover"),
         "{msg}"
     );
-    let ok = load("lost-rotor-recovery");
+    let ok = load("lost-rotor");
     let g = ok.recovery.expect("[recovery] read");
     assert_eq!(g.opposite_share, 0.3);
+    let l = ok.recovery_landing.expect("landing read with [recovery]");
+    assert_eq!((l.at_s, l.after_switch_s), (Some(22.0), Some(30.0)));
+    // A negative land time is refused by name.
+    let bad = std::fs::read_to_string(dir.join("lost-rotor.toml"))
+        .expect("lost-rotor.toml")
+        .replace("land_at_s = 22.0", "land_at_s = -1.0");
+    let e = Scenario::from_toml_str(&bad, "lost-rotor.toml").expect_err("refused");
+    assert!(e.to_string().contains("recovery.land_at_s"), "{e}");
 }

@@ -18,8 +18,9 @@
 //! `tests/no_allocation_in_step.rs`).
 
 use crate::record::{RunRecord, Sample};
+use dobc::kinematics::RigidState;
 use dobc::kinematics::paper_state;
-use dobc::recovery::{Recovery, RecoveryGains, RecoveryTarget, YawDrag};
+use dobc::recovery::{Landing, LandingGains, Recovery, RecoveryGains, RecoveryTarget, YawDrag};
 use dobc::{Dobc, Gains, Law, Model, Reference, State};
 use fcs::detector::{DetectorParams, FaultDetector};
 use plant::Plant;
@@ -41,6 +42,8 @@ pub struct ClosedLoop {
     /// The true and the observed state at the current sample.
     true_state: State,
     seen_state: State,
+    /// The full state the controller sees, when state noise makes it differ from the truth.
+    seen_rigid: Option<RigidState>,
     /// Complete-loss recovery, when the scenario asks for it.
     recovery: Option<RecoveryHook>,
 }
@@ -67,7 +70,7 @@ impl ClosedLoop {
         law: Law,
         dt_s: f64,
     ) -> Self {
-        let (true_state, seen_state) = observe(plant.as_ref(), &mut sensors);
+        let (true_state, seen_state, seen_rigid) = observe(plant.as_ref(), &mut sensors);
         let controller = Dobc::new(model, gains, law, dt_s, &seen_state);
         Self {
             plant,
@@ -77,6 +80,7 @@ impl ClosedLoop {
             k: 0,
             true_state,
             seen_state,
+            seen_rigid,
             recovery: None,
         }
     }
@@ -104,7 +108,27 @@ impl ClosedLoop {
             switch: None,
             target_ne_m: None,
             force_n: None,
+            landing: Landing::new(LandingGains::default()).ok(),
+            land_at_s: None,
+            land_after_s: None,
         });
+        self
+    }
+
+    /// The recovery's landing: descent `gains`, the land command at `at_s` (taking effect once
+    /// switched) and the failsafe landing `after_switch_s` after the switch. Without a call the
+    /// recovery holds its spinning hover to the end.
+    pub fn with_recovery_landing(
+        mut self,
+        gains: LandingGains,
+        at_s: Option<f64>,
+        after_switch_s: Option<f64>,
+    ) -> Self {
+        if let Some(h) = &mut self.recovery {
+            h.landing = Landing::new(gains).ok();
+            h.land_at_s = at_s;
+            h.land_after_s = after_switch_s;
+        }
         self
     }
 
@@ -114,6 +138,8 @@ impl ClosedLoop {
             detected_s: h.detected_s,
             switched_s: h.switch.as_ref().map(|(t, _)| *t),
             lost_motor: h.switch.as_ref().map(|(_, r)| r.roles().lost),
+            land_commanded_s: h.landing.as_ref().and_then(Landing::commanded_s),
+            landed_s: h.landing.as_ref().and_then(Landing::landed_s),
         })
     }
 
@@ -136,7 +162,7 @@ impl ClosedLoop {
             law,
             scenario.dt_s,
         );
-        match (scenario.recovery, &scenario.plant) {
+        let cl = match (scenario.recovery, &scenario.plant) {
             (Some(gains), scenario::PlantKind::RigidBody(o)) => cl.with_recovery(
                 scenario.vehicle,
                 YawDrag {
@@ -146,6 +172,10 @@ impl ClosedLoop {
                 gains,
             ),
             _ => cl,
+        };
+        match scenario.recovery_landing {
+            Some(l) => cl.with_recovery_landing(l.gains, l.at_s, l.after_switch_s),
+            None => cl,
         }
     }
 
@@ -162,8 +192,8 @@ impl ClosedLoop {
         let mut force_n = status.force_n;
         let mut saturated = status.saturated;
         if let Some(hook) = &mut self.recovery {
-            let truth = self.plant.truth();
-            if let Some(out) = hook.step(t_s, &status, reference.pos[3], &truth.state) {
+            let seen = self.seen_rigid.unwrap_or_else(|| self.plant.truth().state);
+            if let Some(out) = hook.step(t_s, &status, reference.pos[3], &seen) {
                 force_n = out.force_n;
                 saturated = out.saturated;
             }
@@ -193,7 +223,8 @@ impl ClosedLoop {
             .unwrap_or(self.controller.last().force_n);
         self.plant.step(self.dt_s, &force_n);
         self.k += 1;
-        (self.true_state, self.seen_state) = observe(self.plant.as_ref(), &mut self.sensors);
+        (self.true_state, self.seen_state, self.seen_rigid) =
+            observe(self.plant.as_ref(), &mut self.sensors);
     }
 
     /// The plant.
@@ -224,6 +255,10 @@ pub struct RecoveryStatus {
     pub switched_s: Option<f64>,
     /// The motor it flies without (0-based).
     pub lost_motor: Option<usize>,
+    /// Time the landing was commanded (timeline or failsafe) [s].
+    pub land_commanded_s: Option<f64>,
+    /// Time the rotors stopped on the ground [s].
+    pub landed_s: Option<f64>,
 }
 
 /// The detector, the switch and the recovery controller beside the law.
@@ -241,12 +276,17 @@ struct RecoveryHook {
     target_ne_m: Option<[f64; 2]>,
     /// The forces to hold over the next step once switched.
     force_n: Option<dobc::Vec4>,
+    /// The landing phase after the switch.
+    landing: Option<Landing>,
+    /// Land command time [s] and failsafe delay after the switch [s].
+    land_at_s: Option<f64>,
+    land_after_s: Option<f64>,
 }
 
 impl RecoveryHook {
     /// Updates the detector with the law's step; once switched, the recovery's output.
-    /// The recovery controller reads the plant's truth (the scenario's state noise is not
-    /// applied to it: no quaternion noise model exists yet).
+    /// The recovery controller reads the state the controller sees (`truth`: the plant's truth
+    /// through the scenario's state noise, if any).
     fn step(
         &mut self,
         t_s: f64,
@@ -293,11 +333,24 @@ impl RecoveryHook {
                 self.switch = Some((t_s, r));
             }
         }
-        let (_, r) = self.switch.as_ref()?;
+        let (switched_s, r) = self.switch.as_ref()?;
         let ne = self.target_ne_m.unwrap_or_default();
         let mut position_ned_m = truth.position_ned_m;
         (position_ned_m.x, position_ned_m.y, position_ned_m.z) = (ne[0], ne[1], -h_ref_m);
-        let out = r.step(truth, &RecoveryTarget { position_ned_m });
+        let target = RecoveryTarget { position_ned_m };
+        let out = match &mut self.landing {
+            Some(landing) => {
+                let due = self.land_at_s.is_some_and(|t| t_s >= t - 1e-9)
+                    || self
+                        .land_after_s
+                        .is_some_and(|d| t_s - switched_s >= d - 1e-9);
+                if due {
+                    landing.command(t_s, -truth.position_ned_m.z);
+                }
+                landing.step(r, t_s, truth, &target)
+            }
+            None => r.step(truth, &target),
+        };
         self.force_n = Some(out.force_n);
         Some(out)
     }
@@ -306,16 +359,14 @@ impl RecoveryHook {
 /// The true paper state and the one the controller sees. Without state noise they are the same
 /// and come straight from [`Plant::paper_state`] (no quaternion round trip for the paper plant,
 /// which is most of the cost of a step; the round trip changes ξ by ~1e-16).
-fn observe(plant: &dyn Plant, sensors: &mut Sensors) -> (State, State) {
+fn observe(plant: &dyn Plant, sensors: &mut Sensors) -> (State, State, Option<RigidState>) {
     if sensors.noise().has_state_noise() {
         let truth = plant.truth();
-        (
-            paper_state(&truth.state),
-            paper_state(&sensors.observe_state(&truth.state)),
-        )
+        let seen = sensors.observe_state(&truth.state);
+        (paper_state(&truth.state), paper_state(&seen), Some(seen))
     } else {
         let s = plant.paper_state();
-        (s, s)
+        (s, s, None)
     }
 }
 

@@ -22,6 +22,7 @@ pub mod metrics;
 pub mod plots;
 pub mod progress;
 pub mod record;
+pub mod recovery_metrics;
 pub mod report;
 pub mod run;
 pub mod steps_csv;

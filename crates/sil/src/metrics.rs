@@ -191,6 +191,9 @@ pub struct RunMetrics {
     /// (absent from `metrics.json` otherwise).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub position: Option<PositionMetrics>,
+    /// Lost-rotor recovery figures, only for scenarios with `[recovery]` and a fault.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recovery: Option<crate::recovery_metrics::RecoveryMetrics>,
 }
 
 /// Horizontal position error |p − p_r| over one window [m].
@@ -415,6 +418,7 @@ pub fn run_metrics(record: &RunRecord, fault_onset_s: Option<f64>, dt_s: f64) ->
             steps_per_s: record.steps_per_s(),
         },
         position: None,
+        recovery: None,
     }
 }
 

@@ -81,6 +81,9 @@ pub fn compute_report(scenario: &Scenario, runs: &[RunRecord]) -> anyhow::Result
             _ => None,
         };
         m.position = metrics::position_metrics(record, onset, waypoints);
+        if let (Some(l), Some(t)) = (scenario.recovery_landing, onset) {
+            m.recovery = Some(crate::recovery_metrics::recovery_metrics(record, t, l.at_s));
+        }
         let value = serde_json::to_value(&m).context("serialising run metrics")?;
         m.criteria = metrics::evaluate_criteria(&value, record.law, &scenario.criteria);
         runs_json.insert(

@@ -94,8 +94,8 @@ fn position_loop_steps_allocate_nothing() {
 /// body: 1000 steps across the switch allocate nothing.
 #[test]
 fn recovery_steps_allocate_nothing() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../scenarios/lost-rotor-recovery.toml");
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/lost-rotor.toml");
     let scenario = Scenario::load(&path).expect("scenario loads");
     let mut cl = ClosedLoop::for_scenario(&scenario, Law::Dobc);
     let mut log = Vec::with_capacity(1000);
