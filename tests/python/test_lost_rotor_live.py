@@ -1,4 +1,4 @@
-"""A rotor lost in flight, live: ``sil up`` with the lost-rotor-recovery vehicle (its
+"""A rotor lost in flight, live: ``sil up`` with the lost-rotor vehicle (its
 ``[recovery]`` section on, no scheduled fault, on the ground at home), a take-off to 5 m in
 ALTCTL, then ``MAV_CMD_INJECT_FAILURE`` with ``FAILURE_TYPE_OFF`` on motor 1, sent by pymavlink
 and by MAVSDK's failure plugin. First that the loss was felt (the observer's DF1 reaches the
@@ -19,17 +19,21 @@ from conftest import ROOT, SPEED, free_udp_port
 from ftquad_gcs import Vehicle, text_of
 
 MOTOR_BIT = mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-HOVER_N = 1.0 * 9.81 / 4  # m g / 4 of the lost-rotor-recovery vehicle
+HOVER_N = 1.0 * 9.81 / 4  # m g / 4 of the lost-rotor vehicle
 TAKEOFF_M = 5.0
 
 
 def live_scenario(tmp: Path) -> Path:
-    """``scenarios/lost-rotor-recovery.toml`` for ``sil up``: on the ground (h 0), its scheduled
-    fault and the criteria about it cut (the fault comes from the ground station)."""
-    text = (ROOT / "scenarios" / "lost-rotor-recovery.toml").read_text()
+    """``scenarios/lost-rotor.toml`` for ``sil up``: on the ground (h 0), its scheduled
+    fault, its timed land command and the criteria about them cut (the fault comes from the
+    ground station)."""
+    text = (ROOT / "scenarios" / "lost-rotor.toml").read_text()
     assert "[initial]\nh_m = 5.0\n" in text and "[[fault]]" in text and "[recovery]" in text
     text = text.replace("[initial]\nh_m = 5.0\n", "[initial]\nh_m = 0.0\n")
     text = text[: text.index("[[fault]]")]
+    # The scenario's timeline lands 12 s after its scheduled loss; live, the pilot decides.
+    assert "\nland_at_s = " in text
+    text = "\n".join(l for l in text.split("\n") if not l.startswith("land_at_s = "))
     path = tmp / "lost-rotor-live.toml"
     path.write_text(text)
     return path

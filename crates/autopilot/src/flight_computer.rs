@@ -914,15 +914,20 @@ fn yaw_offset(armed_rad: f64, initial_rad: f64) -> f64 {
 /// The recovery switch of a scenario with a `[recovery]` section (rigid body only: validated
 /// by `scenario`), assuming the plant's rotational damping, as `sil batch` builds it.
 fn recovery_switch(scenario: &Scenario) -> Option<RecoverySwitch> {
-    match (scenario.recovery, &scenario.plant) {
-        (Some(gains), scenario::PlantKind::RigidBody(o)) => Some(RecoverySwitch::new(
+    let switch = match (scenario.recovery, &scenario.plant) {
+        (Some(gains), scenario::PlantKind::RigidBody(o)) => RecoverySwitch::new(
             scenario.vehicle,
             dobc::recovery::YawDrag {
                 linear_n_m_s_rad: o.angular_damping_n_m_s_rad.into(),
                 quadratic_n_m_s2_rad2: o.angular_drag_n_m_s2_rad2.into(),
             },
             gains,
-        )),
-        _ => None,
-    }
+        ),
+        _ => return None,
+    };
+    // The same landing as `sil batch` (its timeline's land command, its failsafe delay).
+    Some(match scenario.recovery_landing {
+        Some(l) => switch.with_landing(l.gains, l.at_s, l.after_switch_s),
+        None => switch,
+    })
 }

@@ -493,7 +493,9 @@ fn a_parameter_file_edited_by_hand_is_flown_and_said_to_be_edited() {
     let e = autopilot::flight_computer::load_params(&scenario, Law::Dobc, Some(&path))
         .expect_err("a file cut short was loaded");
     assert!(format!("{e:#}").contains("cut short"), "{e:#}");
+}
 
+#[test]
 fn the_yaw_reference_is_taken_relative_to_the_heading_at_arming() {
     // RotorPy's case: the plant starts facing east while the scenario starts (and references)
     // yaw 0. The flight computer flies the scenario's file; the plant is the same scenario
@@ -527,12 +529,14 @@ fn the_yaw_reference_is_taken_relative_to_the_heading_at_arming() {
     // A plant that starts where the scenario says gets the scenario's yaw reference exactly.
     let steps = fly_mission("rotorpy", 0.1);
     assert!(steps.iter().all(|s| s.reference.pos[2] == 0.0));
+}
 
+#[test]
 fn a_lost_rotor_switches_to_three_rotors_and_tells_the_ground() {
-    // `scenarios/lost-rotor-recovery.toml` as `sil run` flies it (armed in AUTO.MISSION), with
+    // `scenarios/lost-rotor.toml` as `sil run` flies it (armed in AUTO.MISSION), with
     // a ground-station port: motor 1 stops at 10 s.
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../scenarios/lost-rotor-recovery.toml");
+        .join("../../scenarios/lost-rotor.toml");
     let scenario = Scenario::load(&path).unwrap();
     let (params, _) = initial_params(&scenario, Law::Dobc);
     let (port, mut gcs) = Loopback::new(20_000);

@@ -13,7 +13,9 @@
 
 use crate::detector::FaultDetector;
 use dobc::kinematics::RigidState;
-use dobc::recovery::{Recovery, RecoveryGains, RecoveryOutput, RecoveryTarget, YawDrag};
+use dobc::recovery::{
+    Landing, LandingGains, Recovery, RecoveryGains, RecoveryOutput, RecoveryTarget, YawDrag,
+};
 use dobc::{StepStatus, Vec4, Vehicle};
 
 /// The fraction of its command a flagged motor's estimated loss must reach before the recovery
@@ -33,6 +35,10 @@ pub struct RecoveryStatus {
     pub switched_s: Option<f64>,
     /// The motor it flies without (0-based).
     pub lost_motor: Option<usize>,
+    /// Time the landing was commanded (timeline or failsafe) [s].
+    pub land_commanded_s: Option<f64>,
+    /// Time the rotors stopped on the ground [s].
+    pub landed_s: Option<f64>,
 }
 
 /// The switch and, once it has switched, the recovery controller.
@@ -48,6 +54,12 @@ pub struct RecoverySwitch {
     target_ne_m: Option<[f64; 2]>,
     /// The forces to hold over the next step once switched.
     force_n: Option<Vec4>,
+    /// The landing phase after the switch, its descent profile, the land command time [s]
+    /// and the failsafe delay after the switch [s].
+    landing: Option<Landing>,
+    landing_gains: LandingGains,
+    land_at_s: Option<f64>,
+    land_after_s: Option<f64>,
 }
 
 impl RecoverySwitch {
@@ -63,7 +75,27 @@ impl RecoverySwitch {
             switch: None,
             target_ne_m: None,
             force_n: None,
+            landing: Landing::new(LandingGains::default()).ok(),
+            landing_gains: LandingGains::default(),
+            land_at_s: None,
+            land_after_s: None,
         }
+    }
+
+    /// The landing after the switch: descent `gains`, the land command at `at_s` (taking effect
+    /// once switched) and the failsafe landing `after_switch_s` after the switch. Without it the
+    /// recovery holds its spinning hover until told otherwise.
+    pub fn with_landing(
+        mut self,
+        gains: LandingGains,
+        at_s: Option<f64>,
+        after_switch_s: Option<f64>,
+    ) -> Self {
+        self.landing = Landing::new(gains).ok();
+        self.landing_gains = gains;
+        self.land_at_s = at_s;
+        self.land_after_s = after_switch_s;
+        self
     }
 
     /// The timeline so far.
@@ -72,6 +104,8 @@ impl RecoverySwitch {
             detected_s: self.detected_s,
             switched_s: self.switch.as_ref().map(|(t, _)| *t),
             lost_motor: self.switch.as_ref().map(|(_, r)| r.roles().lost),
+            land_commanded_s: self.landing.as_ref().and_then(Landing::commanded_s),
+            landed_s: self.landing.as_ref().and_then(Landing::landed_s),
         }
     }
 
@@ -98,7 +132,11 @@ impl RecoverySwitch {
 
     /// Back to watching (a new flight: disarmed, re-armed).
     pub fn reset(&mut self) {
-        *self = Self::new(self.vehicle, self.drag, self.gains);
+        *self = Self::new(self.vehicle, self.drag, self.gains).with_landing(
+            self.landing_gains,
+            self.land_at_s,
+            self.land_after_s,
+        );
     }
 
     /// One step at `t_s` after the law's `status`, with `detector` already updated with that
@@ -150,11 +188,24 @@ impl RecoverySwitch {
                 self.switch = Some((t_s, r));
             }
         }
-        let (_, r) = self.switch.as_ref()?;
+        let (switched_s, r) = self.switch.as_ref()?;
         let ne = self.target_ne_m.unwrap_or_default();
         let mut position_ned_m = state.position_ned_m;
         (position_ned_m.x, position_ned_m.y, position_ned_m.z) = (ne[0], ne[1], -h_ref_m);
-        let out = r.step(state, &RecoveryTarget { position_ned_m });
+        let target = RecoveryTarget { position_ned_m };
+        let out = match &mut self.landing {
+            Some(landing) => {
+                let due = self.land_at_s.is_some_and(|t| t_s >= t - 1e-9)
+                    || self
+                        .land_after_s
+                        .is_some_and(|d| t_s - switched_s >= d - 1e-9);
+                if due {
+                    landing.command(t_s, -state.position_ned_m.z);
+                }
+                landing.step(r, t_s, state, &target)
+            }
+            None => r.step(state, &target),
+        };
         self.force_n = Some(out.force_n);
         Some(out)
     }

@@ -477,6 +477,9 @@ fn check_request(r: &Request) {
                 } => [altitude_m, climb_rate_m_s, yaw_rad, yaw_rate_rad_s]
                     .iter()
                     .all(|v| v.is_none_or(f64::is_finite)),
+                Setpoint::Horizontal {
+                    pos_ne_m, vel_m_s, ..
+                } => pos_ne_m.is_none_or(|p| finite(&p)) && vel_m_s.is_none_or(|v| finite(&v)),
             };
             assert!(
                 ok,

@@ -116,6 +116,12 @@ pub const METRIC_PATHS: &[&str] = &[
     "position.mission.cross_track_m.max_abs",
     "position.mission.post_fault_cross_track_m.rms",
     "position.mission.post_fault_cross_track_m.max_abs",
+    "recovery.hold_h_max_abs_m",
+    "recovery.airborne_after_loss_s",
+    "recovery.landed",
+    "recovery.touchdown_speed_m_s",
+    "recovery.landing_error_m",
+    "recovery.touchdown_s",
 ];
 
 /// How the vehicle is flown horizontally.
@@ -316,6 +322,9 @@ pub struct Scenario {
     pub estimator: estimator::Config,
     /// The GPS noise model (`noise.gps`; exact without `[noise]`).
     pub gps_noise: plant::sensors::GpsNoise,
+    /// The recovery's landing (`[recovery]` `land_at_s`, `land_after_s`, descent keys);
+    /// `Some` whenever `recovery` is.
+    pub recovery_landing: Option<RecoveryLanding>,
 }
 
 /// Where the controller's state comes from (`sim.state`).
@@ -337,6 +346,18 @@ impl StateSource {
             StateSource::Estimator => "estimator",
         }
     }
+}
+
+/// When and how the recovery lands (`[recovery]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecoveryLanding {
+    /// The descent profile.
+    pub gains: dobc::recovery::LandingGains,
+    /// The land command of the scenario's timeline (`land_at_s`) [s]; it takes effect once
+    /// the recovery has switched.
+    pub at_s: Option<f64>,
+    /// Failsafe: land this long after the switch without a command (`land_after_s`) [s].
+    pub after_switch_s: Option<f64>,
 }
 
 impl Scenario {

@@ -24,8 +24,9 @@
 //! `tests/no_allocation_in_step.rs`).
 
 use crate::record::{RunRecord, Sample};
+use dobc::kinematics::RigidState;
 use dobc::kinematics::paper_state;
-use dobc::recovery::{RecoveryGains, YawDrag};
+use dobc::recovery::{LandingGains, RecoveryGains, YawDrag};
 use dobc::{Dobc, Gains, Law, Model, Reference, State};
 use fcs::detector::{DetectorParams, FaultDetector};
 use fcs::recovery_switch::RecoverySwitch;
@@ -49,6 +50,8 @@ pub struct ClosedLoop {
     /// The true and the observed state at the current sample.
     true_state: State,
     seen_state: State,
+    /// The full state the controller sees, when state noise makes it differ from the truth.
+    seen_rigid: Option<RigidState>,
     /// Complete-loss recovery, when the scenario asks for it.
     recovery: Option<RecoveryHook>,
     /// `sim.state = "estimator"`: the GPS and the onboard estimator the controller sees
@@ -101,7 +104,7 @@ impl ClosedLoop {
         law: Law,
         dt_s: f64,
     ) -> Self {
-        let (true_state, seen_state) = observe(plant.as_ref(), &mut sensors);
+        let (true_state, seen_state, seen_rigid) = observe(plant.as_ref(), &mut sensors);
         let controller = Dobc::new(model, gains, law, dt_s, &seen_state);
         Self {
             plant,
@@ -111,6 +114,7 @@ impl ClosedLoop {
             k: 0,
             true_state,
             seen_state,
+            seen_rigid,
             recovery: None,
             onboard: None,
         }
@@ -127,6 +131,7 @@ impl ClosedLoop {
         };
         (self.true_state, self.seen_state) =
             onboard.observe(self.plant.as_ref(), &mut self.sensors);
+        self.seen_rigid = Some(onboard.seen);
         self.controller.reset_observer(&self.seen_state);
         self.onboard = Some(onboard);
         self
@@ -163,6 +168,24 @@ impl ClosedLoop {
         self
     }
 
+    /// The recovery's landing: descent `gains`, the land command at `at_s` (taking effect once
+    /// switched) and the failsafe landing `after_switch_s` after the switch. Without a call the
+    /// recovery holds its spinning hover to the end.
+    pub fn with_recovery_landing(
+        mut self,
+        gains: LandingGains,
+        at_s: Option<f64>,
+        after_switch_s: Option<f64>,
+    ) -> Self {
+        if let Some(h) = self.recovery.take() {
+            self.recovery = Some(RecoveryHook {
+                switch: h.switch.with_landing(gains, at_s, after_switch_s),
+                ..h
+            });
+        }
+        self
+    }
+
     /// The recovery's timeline so far (`None` without [`ClosedLoop::with_recovery`]).
     pub fn recovery_status(&self) -> Option<RecoveryStatus> {
         self.recovery.as_ref().map(|h| h.switch.status())
@@ -190,7 +213,7 @@ impl ClosedLoop {
         if let Some(filter) = OnboardEstimator::for_scenario(scenario) {
             cl = cl.with_estimator(Gps::new(scenario.gps_noise, scenario.seed), filter);
         }
-        match (scenario.recovery, &scenario.plant) {
+        let cl = match (scenario.recovery, &scenario.plant) {
             (Some(gains), scenario::PlantKind::RigidBody(o)) => cl.with_recovery(
                 scenario.vehicle,
                 YawDrag {
@@ -200,6 +223,10 @@ impl ClosedLoop {
                 gains,
             ),
             _ => cl,
+        };
+        match scenario.recovery_landing {
+            Some(l) => cl.with_recovery_landing(l.gains, l.at_s, l.after_switch_s),
+            None => cl,
         }
     }
 
@@ -216,8 +243,8 @@ impl ClosedLoop {
         let mut force_n = status.force_n;
         let mut saturated = status.saturated;
         if let Some(hook) = &mut self.recovery {
-            let truth = self.plant.truth();
-            if let Some(out) = hook.step(t_s, &status, reference.pos[3], &truth.state) {
+            let seen = self.seen_rigid.unwrap_or_else(|| self.plant.truth().state);
+            if let Some(out) = hook.step(t_s, &status, reference.pos[3], &seen) {
                 force_n = out.force_n;
                 saturated = out.saturated;
             }
@@ -247,8 +274,11 @@ impl ClosedLoop {
             .unwrap_or(self.controller.last().force_n);
         self.plant.step(self.dt_s, &force_n);
         self.k += 1;
-        (self.true_state, self.seen_state) = match &mut self.onboard {
-            Some(o) => o.observe(self.plant.as_ref(), &mut self.sensors),
+        (self.true_state, self.seen_state, self.seen_rigid) = match &mut self.onboard {
+            Some(o) => {
+                let (t, seen) = o.observe(self.plant.as_ref(), &mut self.sensors);
+                (t, seen, Some(o.seen))
+            }
             None => observe(self.plant.as_ref(), &mut self.sensors),
         };
     }
@@ -296,16 +326,14 @@ impl RecoveryHook {
 /// The true paper state and the one the controller sees. Without state noise they are the same
 /// and come straight from [`Plant::paper_state`] (no quaternion round trip for the paper plant,
 /// which is most of the cost of a step; the round trip changes ξ by ~1e-16).
-fn observe(plant: &dyn Plant, sensors: &mut Sensors) -> (State, State) {
+fn observe(plant: &dyn Plant, sensors: &mut Sensors) -> (State, State, Option<RigidState>) {
     if sensors.noise().has_state_noise() {
         let truth = plant.truth();
-        (
-            paper_state(&truth.state),
-            paper_state(&sensors.observe_state(&truth.state)),
-        )
+        let seen = sensors.observe_state(&truth.state);
+        (paper_state(&truth.state), paper_state(&seen), Some(seen))
     } else {
         let s = plant.paper_state();
-        (s, s)
+        (s, s, None)
     }
 }
 

@@ -23,6 +23,7 @@ pub mod params_cmd;
 pub mod plots;
 pub mod progress;
 pub mod record;
+pub mod recovery_metrics;
 pub mod report;
 pub mod run;
 pub mod steps_csv;

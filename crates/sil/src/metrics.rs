@@ -215,6 +215,9 @@ pub struct RunMetrics {
     /// (absent from `metrics.json` otherwise).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub position: Option<PositionMetrics>,
+    /// Lost-rotor recovery figures, only for scenarios with `[recovery]` and a fault.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recovery: Option<crate::recovery_metrics::RecoveryMetrics>,
 }
 
 /// Horizontal position error |p − p_r| over one window [m].
@@ -480,6 +483,7 @@ impl RunAccumulator {
                 },
             },
             position: None,
+            recovery: None,
         }
     }
 }

@@ -50,8 +50,8 @@ const TOL_H_M: f64 = 1e-6;
 
 #[test]
 fn two_process_lost_rotor_recovery_matches_the_in_process_batch_run() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../scenarios/lost-rotor-recovery.toml");
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/lost-rotor.toml");
     let dir = tempfile::tempdir().unwrap();
     let scenario = Scenario::load(&path).unwrap();
     assert!(scenario.recovery.is_some() && !scenario.criteria.is_empty());
