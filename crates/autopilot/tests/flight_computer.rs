@@ -535,8 +535,8 @@ fn the_yaw_reference_is_taken_relative_to_the_heading_at_arming() {
 fn a_lost_rotor_switches_to_three_rotors_and_tells_the_ground() {
     // `scenarios/lost-rotor.toml` as `sil run` flies it (armed in AUTO.MISSION), with
     // a ground-station port: motor 1 stops at 10 s.
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../scenarios/lost-rotor.toml");
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/lost-rotor.toml");
     let scenario = Scenario::load(&path).unwrap();
     let (params, _) = initial_params(&scenario, Law::Dobc);
     let (port, mut gcs) = Loopback::new(20_000);
