@@ -14,8 +14,8 @@
 //! - with `sim.rates = "gyro"` a sample is the state message *and* the `HIL_SENSOR` with the
 //!   same `time_usec`, in either order (plant-sim sends the sensors first, PX4-style
 //!   simulators the state first): the step runs once both are in, with the gyro's rates;
-//! - **a plant that moved on**: when a newer sample is already waiting the moment an answer has
-//!   been sent, the plant did not wait for that answer (a PX4-style simulator with an answer
+//! - **a plant that moved on**: when a newer sample is already waiting the moment before an
+//!   answer is sent (read ahead, then handled in order), the plant did not wait for that answer (a PX4-style simulator with an answer
 //!   timeout: RotorPy waits 10 ms, then flies zero rotor speed) and will fly the late answer as
 //!   the answer to that newer sample, and every later answer one sample late, because it takes
 //!   the oldest answer queued. The next new sample is then stepped but not answered
@@ -182,6 +182,10 @@ struct FlightLoop<'a> {
     pending: Option<StateSample>,
     /// `rates = "gyro"`: states that found no gyro sample of their time (the first is logged).
     unmatched: u64,
+    /// A message read ahead just before an answer went out (lockstep), handled next.
+    peeked: Option<AutopilotIn>,
+    /// That message belonged to a newer sample: the plant did not wait for the answer.
+    moved_on: bool,
     /// `sim.state = "estimator"`: the filter fed `HIL_SENSOR` and `HIL_GPS`; its estimate
     /// replaces the state message's content (the message still paces the loop).
     onboard: Option<OnboardEstimator>,
@@ -316,6 +320,15 @@ impl FlightLoop<'_> {
             armed: step.armed,
             lockstep,
         };
+        if lockstep && self.peeked.is_none() {
+            // Read ahead before answering: a newer sample already here was sent without
+            // waiting for this answer (module doc, "a plant that moved on"). After the answer
+            // has gone out, a fast plant's next sample can no longer be told from that.
+            if let Some(msg) = self.link.recv(Wait::Poll)? {
+                self.moved_on = newer_sample(&msg, sample.time_usec);
+                self.peeked = Some(msg);
+            }
+        }
         if send {
             self.link.send_actuators(&command)?;
         }
@@ -385,7 +398,6 @@ impl FlightLoop<'_> {
         let mut reached_end = false;
         // A newer sample was waiting as the last answer went out (module doc).
         let mut plant_moved_on = false;
-        let mut first_poll = false;
         self.computer.fly_mission_on_sim_time(); // reliability: sim_watch.rs
         let ending = loop {
             // reliability (sim_watch.rs): a restarted plant (clock back) starts a new flight.
@@ -424,8 +436,7 @@ impl FlightLoop<'_> {
                         }
                     }
                     last = Some(self.control(sample.time_usec, &sample, true, send)?);
-                    // Poll once at once: a newer sample already here did not wait for it.
-                    first_poll = true;
+                    plant_moved_on = std::mem::take(&mut self.moved_on);
                     // Within half a period: a plant whose clock sums dt in floating point
                     // and truncates to µs (RotorPy) stamps t_N a microsecond early.
                     reached_end |= sample.time_usec as f64 + 0.5 * dt_usec >= end_usec as f64;
@@ -433,14 +444,16 @@ impl FlightLoop<'_> {
             }
             // Wait for the next one.
             let next = loop {
-                let poll = std::mem::take(&mut first_poll);
                 if shutdown.requested() {
                     break Err(Ending::Signal);
                 }
                 self.forward_gcs_commands()?;
                 let wait = self.computer.sim_watch(&mut self.link, POLL_PERIOD)?; // reliability
-                let wait = if poll { Wait::Poll } else { Wait::For(wait) };
-                match self.link.recv(wait) {
+                let received = match self.peeked.take() {
+                    Some(msg) => Ok(Some(msg)),
+                    None => self.link.recv(Wait::For(wait)),
+                };
+                match received {
                     Err(LinkError::Closed { .. }) => {
                         break Err(if reached_end {
                             Ending::Completed
@@ -449,7 +462,6 @@ impl FlightLoop<'_> {
                         });
                     }
                     Err(e) => return Err(e.into()),
-                    Ok(None) if poll => {}
                     Ok(None) => {
                         if reached_end && last_rx.elapsed() >= self.options.end_linger {
                             break Err(Ending::Completed);
@@ -460,9 +472,6 @@ impl FlightLoop<'_> {
                     }
                     Ok(Some(msg)) => {
                         last_rx = Instant::now();
-                        if poll && last.is_some_and(|c| newer_sample(&msg, c.time_usec)) {
-                            plant_moved_on = true;
-                        }
                         if let Some(s) = self.handle(msg) {
                             break Ok(s);
                         }
@@ -617,6 +626,8 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         gyro: None,
         pending: None,
         unmatched: 0,
+        peeked: None,
+        moved_on: false,
         onboard: OnboardEstimator::for_scenario(scenario),
         summary: Summary {
             ending: Ending::Completed,

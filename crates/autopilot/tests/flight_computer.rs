@@ -520,7 +520,12 @@ fn the_yaw_reference_is_taken_relative_to_the_heading_at_arming() {
     for k in 0..=(1.5 / scenario.dt_s).round() as u64 {
         let s = fc.step(k as f64 * scenario.dt_s, &plant.truth().state);
         // ψd = 0 + (π/2 − 0): the heading at arming, not a 90° step to north.
-        assert_eq!(s.reference.pos[2], std::f64::consts::FRAC_PI_2, "step {k}");
+        // To rounding: the east plant's ψ comes through its quaternion (measured 2.2e-16 off).
+        assert!(
+            (s.reference.pos[2] - std::f64::consts::FRAC_PI_2).abs() < 1e-12,
+            "step {k}: {}",
+            s.reference.pos[2]
+        );
         worst_yaw_err = worst_yaw_err.max((s.state.xi1[2] - std::f64::consts::FRAC_PI_2).abs());
         plant.step(scenario.dt_s, &s.status.force_n);
     }

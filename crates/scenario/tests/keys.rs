@@ -380,8 +380,9 @@ fn criteria_keys_with_min_max_and_controller() {
 #[test]
 fn metric_paths_cover_the_run_object_of_the_contract() {
     let paths = scenario::METRIC_PATHS;
-    // The paper's run object, then 13 position-loop paths (only in runs that fly it).
-    assert_eq!(paths.len(), 4 * 2 * 2 + 4 + 2 * 4 + 2 * 4 + 1 + 13);
+    // The paper's run object, then 13 position-loop paths (only in runs that fly it) and 6
+    // lost-rotor recovery paths (only in runs with `[recovery]`).
+    assert_eq!(paths.len(), 4 * 2 * 2 + 4 + 2 * 4 + 2 * 4 + 1 + 13 + 6);
     let mut sorted = paths.to_vec();
     sorted.sort_unstable();
     sorted.dedup();

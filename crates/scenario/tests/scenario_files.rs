@@ -45,6 +45,7 @@ fn every_file_in_scenarios_loads_and_is_named_after_its_file() {
             "lost-rotor-paper",
             "lost-rotor-x-lag-noise",
             "noisy",
+            "noisy-estimator",
             "paper",
             "rotorpy",
             "saturation",

@@ -76,7 +76,7 @@ fn import_reports_each_line_it_skips_and_refuses_inconsistent_values_whole() {
     std::fs::write(
         d.path().join("px4.params"),
         "# Onboard parameters for Vehicle 1\n#\n# Vehicle-Id Component-Id Name Value Type\n\
-         1\t1\tMPC_XY_CRUISE\t5.000000000000000000\t9\n\
+         1\t1\tEKF2_HGT_REF\t1\t6\n\
          1\t1\tDOBC_A1\t1000.000000000000000000\t9\n\
          1\t1\tDOBC_A3\t12.000000000000000000\t9\n",
     )
@@ -85,7 +85,7 @@ fn import_reports_each_line_it_skips_and_refuses_inconsistent_values_whole() {
     assert!(out.status.success(), "{}", text(&out.stderr));
     let stderr = text(&out.stderr);
     assert!(
-        stderr.contains("px4.params: line 4 (MPC_XY_CRUISE): unknown parameter"),
+        stderr.contains("px4.params: line 4 (EKF2_HGT_REF): unknown parameter"),
         "{stderr}"
     );
     assert!(stderr.contains("px4.params: line 5 (DOBC_A1)"), "{stderr}");

@@ -1232,14 +1232,14 @@ const LON_MAX_E7: i64 = 1_800_000_000;
 
 /// Checks a geodetic position [degE7], naming the fields.
 fn check_lat_lon(lat_e7: i64, lon_e7: i64, names: (&str, &str)) -> Result<(), String> {
-    if lat_e7.abs() > LAT_MAX_E7 {
+    if lat_e7.unsigned_abs() > LAT_MAX_E7.unsigned_abs() {
         return Err(format!(
             "{} (latitude) = {} deg outside -90..90",
             names.0,
             lat_e7 as f64 / 1e7
         ));
     }
-    if lon_e7.abs() > LON_MAX_E7 {
+    if lon_e7.unsigned_abs() > LON_MAX_E7.unsigned_abs() {
         return Err(format!(
             "{} (longitude) = {} deg outside -180..180",
             names.1,
@@ -1415,4 +1415,19 @@ pub fn default_rates_hz() -> Vec<(&'static str, f64)> {
 /// The declared parameter count (MAVLink `param_count`).
 pub fn param_count() -> usize {
     PARAMS.len()
+}
+
+#[cfg(test)]
+mod lat_lon_tests {
+    use super::check_lat_lon;
+
+    #[test]
+    fn a_coordinate_too_large_for_any_integer_is_refused_not_a_panic() {
+        // DO_REPOSITION param5 = -f32::MAX: × 1e7 saturates to i64::MIN (found by the hostile
+        // datagram generator, crates/reliability).
+        assert!(check_lat_lon(i64::MIN, 0, ("param5", "param6")).is_err());
+        assert!(check_lat_lon(0, i64::MIN, ("param5", "param6")).is_err());
+        assert!(check_lat_lon(900_000_000, -1_800_000_000, ("x", "y")).is_ok());
+        assert!(check_lat_lon(900_000_001, 0, ("x", "y")).is_err());
+    }
 }
