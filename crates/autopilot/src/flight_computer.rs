@@ -643,6 +643,7 @@ impl FlightComputer {
             self.yaw_offset_rad = yaw_offset(xi.xi1[2], self.initial_yaw_rad); // armed now
         }
         self.keep_offboard_stream_alive(t_s);
+        let three_rotors = self.recovery.as_ref().is_some_and(RecoverySwitch::switched);
         let hold_loop = self.hold_loop;
         let fc = self.fc.get_or_insert_with(|| {
             let mut fc = match start {
@@ -697,6 +698,7 @@ impl FlightComputer {
                 vel_ne_m_s: [state.velocity_ned_m_s.x, state.velocity_ned_m_s.y],
             }),
         };
+        fc.set_three_rotors(three_rotors);
         let out = fc.step(&inputs, &self.params);
         if out.just_armed {
             self.yaw_offset_rad = yaw_offset(xi.xi1[2], self.initial_yaw_rad);

@@ -577,6 +577,9 @@ pub struct FlightControl {
     mission_available: bool,
     failsafe: Option<Failsafe>,
     envelope_latched: bool,
+    /// Flying on three rotors (the lost-rotor recovery has taken over): tilted and spinning by
+    /// design, so the tilt envelope does not apply.
+    three_rotors: bool,
     gcs_loss_latched: bool,
     sim_lost_reported: bool,
     clamp_notice_at_s: f64,
@@ -625,6 +628,7 @@ impl FlightControl {
             mission_available: false,
             failsafe: None,
             envelope_latched: false,
+            three_rotors: false,
             gcs_loss_latched: false,
             sim_lost_reported: false,
             clamp_notice_at_s: f64::NEG_INFINITY,
@@ -1603,9 +1607,20 @@ impl FlightControl {
         }
     }
 
+    /// Says whether the lost-rotor recovery flies the vehicle on three rotors: it gives up yaw
+    /// and spins about a tilted thrust axis, so the `FS_TILT_MAX` envelope is not checked
+    /// while it does (the altitude envelope still is).
+    pub fn set_three_rotors(&mut self, on: bool) {
+        self.three_rotors = on;
+    }
+
     fn failsafes(&mut self, inputs: &Inputs, state: &State, h_rel: f64, t: f64, p: &ParamStore) {
-        // Envelope.
-        let tilt = tilt_rad(state);
+        // Envelope (the tilt part not on three rotors: the relaxed hover flies tilted).
+        let tilt = if self.three_rotors {
+            0.0
+        } else {
+            tilt_rad(state)
+        };
         let tilt_max = p.f64(Param::FS_TILT_MAX);
         let alt_max = p.f64(Param::FS_ALT_MAX);
         let exceeded = if tilt > tilt_max {

@@ -97,10 +97,11 @@ fn metrics_json_has_every_key_of_the_contract() {
             "{law}: perf"
         );
         // Every path a scenario's criteria may name resolves to a finite number (the
-        // `position.*` ones only in runs that fly the position loop: tests/position_scenarios.rs).
+        // `position.*` ones only in runs that fly the position loop: tests/position_scenarios.rs;
+        // `recovery.*` only with `[recovery]`: tests/lost_rotor_recovery.rs).
         for path in scenario::METRIC_PATHS
             .iter()
-            .filter(|p| !p.starts_with("position."))
+            .filter(|p| !p.starts_with("position.") && !p.starts_with("recovery."))
         {
             assert!(number(run, path).is_finite(), "{law}: `{path}`");
         }
