@@ -108,6 +108,8 @@ pub struct FlightComputer {
     start: Start,
     params: ParamStore,
     fc: Option<FlightControl>,
+    /// A mission accepted (or cleared) before the first state created `fc`.
+    pending_plan: Option<Option<fcs::mission::Plan>>,
     dobc: Option<Dobc>,
     detector: FaultDetector,
     detector_params: DetectorParams,
@@ -289,6 +291,7 @@ impl FlightComputer {
             start,
             params,
             fc: None,
+            pending_plan: None,
             dobc: None,
             detector: FaultDetector::new(),
             recovery: recovery_switch(scenario),
@@ -436,6 +439,8 @@ impl FlightComputer {
                 Request::Command { ticket, command } => self.command(ticket, command),
                 Request::Setpoint { setpoint, .. } => self.setpoint(&setpoint),
                 Request::Param { index, value } => self.param(index, value),
+                Request::Mission(m) => self.mission(&m),
+                Request::MissionCurrent(seq) => self.mission_current(seq),
             }
         }
         Ok(forwarded)
@@ -457,6 +462,7 @@ impl FlightComputer {
             },
             VehicleCommand::Land => Command::Land,
             VehicleCommand::ReturnToLaunch => Command::ReturnToLaunch,
+            VehicleCommand::MissionStart { first } => Command::MissionStart { first },
             VehicleCommand::Reposition {
                 pos_ne_m,
                 alt_m,
@@ -595,6 +601,26 @@ impl FlightComputer {
         }
     }
 
+    /// A mission accepted by the GCS side (an upload, or `--mission`), or cleared: AUTO.MISSION
+    /// flies it. Its plan is copied once here, off the step.
+    fn mission(&mut self, m: &link::gcs::mission::Mission) {
+        let plan = (!m.plan.is_empty()).then(|| m.plan.clone());
+        match self.fc.as_mut() {
+            Some(fc) => fc.set_plan(plan, self.last_t_s, &self.params),
+            None => self.pending_plan = Some(plan),
+        }
+        self.drain_notices();
+    }
+
+    /// A ground station set the current mission item.
+    fn mission_current(&mut self, seq: u16) {
+        let Some(fc) = self.fc.as_mut() else { return };
+        if let Err(refusal) = fc.set_mission_current(seq, self.last_t_s, &self.params) {
+            self.status(Severity::Warning, &refusal.text());
+        }
+        self.drain_notices();
+    }
+
     fn param(&mut self, index: usize, value: f32) {
         if let Err(e) = self.params.set_index(index, value) {
             // The GCS side validated it against the same table: this cannot happen unless the
@@ -655,11 +681,15 @@ impl FlightComputer {
             }
             fc
         });
+        if let Some(plan) = self.pending_plan.take() {
+            fc.set_plan(plan, t_s, &self.params);
+        }
         // Outside AUTO.MISSION the trajectory's start is passed too: it tells `fcs` a
         // mission is available (AUTO.MISSION can be selected and is blended in from there).
         // A scenario flying positions: in AUTO.MISSION the position loop sets φd, θd from the
         // NED state received (its filter advances only while it flies).
-        let mission_time_s = fc.mission_time_s(t_s);
+        // An uploaded mission is flown by `fcs` itself: the scenario's trajectory is not.
+        let mission_time_s = fc.mission_time_s(t_s).filter(|_| !fc.has_plan());
         let entering = mission_time_s.is_some() && !self.in_mission;
         self.in_mission = mission_time_s.is_some();
         let (mission_reference, position) = match (&mut self.position_front, mission_time_s) {
@@ -753,6 +783,9 @@ impl FlightComputer {
         if out.armed {
             self.recovery_step(t_s, state, &out, position.as_ref(), &mut status);
         }
+        if let (Some(seq), Some(port)) = (out.mission.reached, self.port.as_ref()) {
+            port.mission_item_reached(seq);
+        }
         self.last_status = status;
         self.last_mode = out.mode;
         self.last_armed = out.armed;
@@ -794,6 +827,12 @@ impl FlightComputer {
         };
         if let Some(p) = position.filter(|_| out.mode == FlightMode::Mission) {
             r.set_target_ne(p.reference.pos_ne_m);
+        } else if let Some(h) = out
+            .horizontal
+            .filter(|_| out.mode == FlightMode::Mission && out.mission.total > 0)
+        {
+            // An uploaded mission: hold the point its leg has reached.
+            r.set_target_ne(h.pos_ne_m);
         }
         let was = r.switched();
         let Some(o) = r.step(t_s, status, &self.detector, out.reference.pos[3], state) else {
@@ -891,6 +930,7 @@ impl FlightComputer {
             ],
             motor_fault: flagged,
             recovery,
+            mission: out.mission,
             sim_rx_dropped: self.sim_watch.counts.0,
             sim_rx_refused: self.sim_watch.counts.1,
         });

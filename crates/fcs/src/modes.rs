@@ -11,7 +11,7 @@
 //! | OFFBOARD | 6 | 0 | follow `SET_ATTITUDE_TARGET` / `SET_POSITION_TARGET_*` (x, y or vx, vy; altitude or climb rate; yaw or yaw rate) |
 //! | AUTO.TAKEOFF | 4 | 2 | climb to home + the takeoff altitude holding x, y, then ALTCTL (select POSCTL or AUTO.LOITER to keep holding x, y) |
 //! | AUTO.LOITER | 4 | 3 | hold the position where it was entered, or fly to and hold a `MAV_CMD_DO_REPOSITION` point |
-//! | AUTO.MISSION | 4 | 4 | fly the scenario trajectory the autopilot supplies each step |
+//! | AUTO.MISSION | 4 | 4 | fly the uploaded mission ([`FlightControl::set_plan`], item by item: see below), or without one the scenario trajectory the autopilot supplies each step |
 //! | AUTO.RTL | 4 | 5 | climb to home + `RTL_RETURN_ALT` (kept if higher), fly home at `MPC_XY_CRUISE`, land there, disarm |
 //! | AUTO.LAND | 4 | 6 | hold x, y, descend at `MPC_LAND_SPEED` until touchdown, then disarm |
 //!
@@ -19,6 +19,10 @@
 //! measured horizontal state ([`Inputs::horizontal`]); without them POSCTL and AUTO.RTL are
 //! refused and the other modes hold attitude as ALTCTL does. Home is where the vehicle was
 //! armed.
+//!
+//! An uploaded mission is flown as PX4's navigator flies one; what each item does is in the
+//! `plan` submodule's documentation (takeoff, waypoint with hold and acceptance radius,
+//! loiter, land, return, change speed), with [`MissionStatus`] in every [`Outputs`].
 //!
 //! Armed and landed state are separate from the mode (as in PX4): a disarmed vehicle has a
 //! mode too. `LandedState` uses `MAV_LANDED_STATE` values.
@@ -49,6 +53,9 @@ use crate::text::{Notice, NoticeQueue, Severity, Text};
 use crate::waypoints::Leg;
 use dobc::{Reference, State, Vec4, Vehicle};
 use std::fmt;
+
+mod plan;
+pub use plan::{ALT_ACCEPTANCE_M, MissionProgress, MissionStatus};
 
 /// A flight mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -194,6 +201,12 @@ pub enum Command {
     SetMode(FlightMode),
     /// `MAV_CMD_NAV_RETURN_TO_LAUNCH`: AUTO.RTL.
     ReturnToLaunch,
+    /// `MAV_CMD_MISSION_START`: fly the uploaded mission (AUTO.MISSION) from item `first`
+    /// (param1), or from the current item when `None`.
+    MissionStart {
+        /// First item.
+        first: Option<u16>,
+    },
     /// `MAV_CMD_DO_REPOSITION` (converted to the local frame by the link): fly to a point and
     /// hold it in AUTO.LOITER. `None` keeps the current target of that axis (NaN on the wire,
     /// as PX4 reads it).
@@ -238,8 +251,16 @@ pub enum Refusal {
     ArmInLand,
     /// Arming into OFFBOARD without a setpoint stream.
     NoOffboardStream,
-    /// Arming into or switching to AUTO.MISSION without a trajectory.
+    /// Arming into or switching to AUTO.MISSION without a mission (uploaded, or a scenario
+    /// trajectory).
     NoMission,
+    /// `MISSION_SET_CURRENT` / `MISSION_START` to an item the mission does not have.
+    NoSuchItem {
+        /// The item asked for.
+        seq: u16,
+        /// Items in the mission.
+        total: u16,
+    },
     /// Takeoff or land while disarmed.
     NotArmed,
     /// Disarm in the air without force.
@@ -285,7 +306,10 @@ impl Refusal {
             Refusal::NoOffboardStream => {
                 Text::from_str_truncated("refused: no offboard setpoint stream")
             }
-            Refusal::NoMission => Text::from_str_truncated("refused: no mission trajectory"),
+            Refusal::NoMission => Text::from_str_truncated("refused: no mission"),
+            Refusal::NoSuchItem { seq, total } => {
+                Text::format(format_args!("refused: no item {seq} (mission has {total})"))
+            }
             Refusal::NotArmed => Text::from_str_truncated("refused: not armed"),
             Refusal::InAir => Text::from_str_truncated("disarm refused: in air (use force)"),
             Refusal::BadArgument(what) => Text::format(format_args!("refused: {what} not finite")),
@@ -483,6 +507,8 @@ pub struct Outputs {
     /// The horizontal reference the position loop followed at this step (a position-holding
     /// mode with a position loop), `None` otherwise.
     pub horizontal: Option<HorizontalReference>,
+    /// The uploaded mission's progress ([`MissionStatus::NONE`] without one).
+    pub mission: MissionStatus,
 }
 
 /// The failsafe that last changed the mode.
@@ -577,6 +603,8 @@ pub struct FlightControl {
     mission_available: bool,
     failsafe: Option<Failsafe>,
     envelope_latched: bool,
+    /// The uploaded mission and its flight.
+    plan: Option<plan::PlanRun>,
     /// Flying on three rotors (the lost-rotor recovery has taken over): tilted and spinning by
     /// design, so the tilt envelope does not apply.
     three_rotors: bool,
@@ -628,6 +656,7 @@ impl FlightControl {
             mission_available: false,
             failsafe: None,
             envelope_latched: false,
+            plan: None,
             three_rotors: false,
             gcs_loss_latched: false,
             sim_lost_reported: false,
@@ -683,6 +712,7 @@ impl FlightControl {
     fn landing(&self) -> bool {
         self.mode == FlightMode::Land
             || (self.mode == FlightMode::Rtl && self.rtl_phase == RtlPhase::Descend)
+            || self.plan_descending()
     }
 
     /// The horizontal reference now (autopilot time `t`), if position control is on.
@@ -866,8 +896,11 @@ impl FlightControl {
                     FlightMode::Offboard if !self.stream_alive(time_s, p) => {
                         return Err(Refusal::NoOffboardStream);
                     }
-                    FlightMode::Mission if !self.mission_available => {
+                    FlightMode::Mission if !self.mission_available && self.plan.is_none() => {
                         return Err(Refusal::NoMission);
+                    }
+                    FlightMode::Mission if self.plan.is_some() && !self.position_ready() => {
+                        return Err(Refusal::NoPosition);
                     }
                     _ => {}
                 }
@@ -938,6 +971,7 @@ impl FlightControl {
                 self.set_mode(FlightMode::Rtl, time_s, p);
                 Ok(())
             }
+            Command::MissionStart { first } => self.mission_start(first, time_s, p),
             Command::Reposition {
                 pos_ne_m,
                 alt_m,
@@ -954,8 +988,11 @@ impl FlightControl {
                     FlightMode::Offboard if !self.stream_alive(time_s, p) => {
                         return Err(Refusal::NoOffboardStream);
                     }
-                    FlightMode::Mission if !self.mission_available => {
+                    FlightMode::Mission if !self.mission_available && self.plan.is_none() => {
                         return Err(Refusal::NoMission);
+                    }
+                    FlightMode::Mission if self.plan.is_some() && !self.position_ready() => {
+                        return Err(Refusal::NoPosition);
                     }
                     FlightMode::Takeoff | FlightMode::Land if !self.armed => {
                         return Err(Refusal::NotArmed);
@@ -1075,7 +1112,8 @@ impl FlightControl {
             // Continue from where the trajectory (or the position loop) left the reference.
             self.shaper = Shaper::from_reference(&self.reference);
         }
-        if !Self::holds_position(mode) {
+        let plan_flies = mode == FlightMode::Mission && self.plan.is_some();
+        if !Self::holds_position(mode) && !plan_flies {
             self.horizontal = Horizontal::Off;
         }
         self.mode = mode;
@@ -1155,6 +1193,7 @@ impl FlightControl {
                     _ => {}
                 }
             }
+            FlightMode::Mission if plan_flies => self.plan_enter(time_s, p),
             FlightMode::Mission => {
                 self.mission_start_s = time_s;
                 self.mission_blend = Some(self.reference);
@@ -1185,6 +1224,7 @@ impl FlightControl {
         self.touched_down_at_s = None;
         self.notice(time_s, Severity::Info, Text::from_str_truncated(why));
         self.horizontal = Horizontal::Off;
+        self.plan_disarmed();
         if matches!(
             self.mode,
             FlightMode::Land | FlightMode::Takeoff | FlightMode::Rtl
@@ -1469,6 +1509,11 @@ impl FlightControl {
                     self.notice(t, Severity::Info, Text::from_str_truncated("RTL: landing"));
                 }
             }
+            FlightMode::Mission if self.flying_plan() && !self.landing() => {
+                if state_ok {
+                    self.plan_step(t, &state, p);
+                }
+            }
             _ if self.landing() => {
                 if let Some(td) = self.touched_down_at_s {
                     if t - td >= p.f64(Param::COM_DISARM_LAND) {
@@ -1493,6 +1538,7 @@ impl FlightControl {
                             }
                             self.shaper.stop(&lim);
                             self.notice(t, Severity::Info, Text::from_str_truncated("touchdown"));
+                            self.plan_touchdown(t);
                         }
                     } else {
                         self.touchdown_since_s = None;
@@ -1521,7 +1567,7 @@ impl FlightControl {
         let lim = self.limits(p);
         self.expire_rates(t, &lim, p);
         let shaped = self.shaper.step(dt, &lim);
-        self.reference = if self.mode == FlightMode::Mission {
+        self.reference = if self.mode == FlightMode::Mission && !self.flying_plan() {
             match inputs.mission_reference.filter(|r| r.is_finite()) {
                 Some(traj) => match self.mission_blend {
                     Some(_) => {
@@ -1553,7 +1599,7 @@ impl FlightControl {
         self.position_step(t, dt, p);
         // The shaper keeps following the held reference during the blend; once the mission
         // flies on its own, keep it at the mission reference so leaving is seamless.
-        if self.mode == FlightMode::Mission && self.mission_blend.is_none() {
+        if self.mode == FlightMode::Mission && !self.flying_plan() && self.mission_blend.is_none() {
             self.shaper = Shaper::from_reference(&self.reference);
         }
         self.outputs(state, just_armed, just_disarmed)
@@ -1748,7 +1794,7 @@ impl FlightControl {
         self.failsafe = Some(which);
     }
 
-    fn outputs(&self, state: State, just_armed: bool, just_disarmed: bool) -> Outputs {
+    fn outputs(&mut self, state: State, just_armed: bool, just_disarmed: bool) -> Outputs {
         let mut control_state = state;
         control_state.xi1[2] = align_yaw(state.xi1[2], self.reference.pos[2]);
         Outputs {
@@ -1761,6 +1807,7 @@ impl FlightControl {
             just_disarmed,
             failsafe: self.failsafe,
             horizontal: self.last_horizontal_ref,
+            mission: self.take_mission_status(),
         }
     }
 }

@@ -58,6 +58,24 @@ fn next_sample(link: &mut AutopilotLink, within: Duration) -> Option<StateSample
     None
 }
 
+/// The next sample newer than the answered one at `answered_usec`: a resend of it may still be
+/// in flight when the answer goes out (the resend timeout is 20 ms; a loaded machine can take
+/// that long between receiving a sample and answering it), and is skipped.
+fn next_sample_after(
+    link: &mut AutopilotLink,
+    answered_usec: u64,
+    within: Duration,
+) -> Option<StateSample> {
+    let t = Instant::now();
+    while t.elapsed() < within {
+        match next_sample(link, within.saturating_sub(t.elapsed())) {
+            Some(s) if s.time_usec == answered_usec => continue,
+            other => return other,
+        }
+    }
+    None
+}
+
 fn answer(time_usec: u64, c: f64) -> ActuatorCommand {
     ActuatorCommand {
         time_usec,
@@ -131,7 +149,7 @@ fn bad_datagrams_are_dropped_and_counted_a_late_answer_is_waited_for_and_failure
     ap.send_actuators(&answer(0, 0.5)).unwrap();
 
     // The plant's peer is still us (the stranger's garbage did not move it).
-    let s1 = next_sample(&mut ap, Duration::from_secs(2)).expect("sample 1 comes to us");
+    let s1 = next_sample_after(&mut ap, 0, Duration::from_secs(2)).expect("sample 1 comes to us");
     assert_eq!(s1.time_usec, 1000);
     ap.send_actuators(&answer(1000, 0.5)).unwrap();
 
@@ -154,7 +172,7 @@ fn bad_datagrams_are_dropped_and_counted_a_late_answer_is_waited_for_and_failure
     ap.send_actuators(&answer(2000, 0.5)).unwrap();
 
     // A failure injection before answering sample 3: motor 2 off, applied at t = 3 ms.
-    let s3 = next_sample(&mut ap, Duration::from_secs(2)).unwrap();
+    let s3 = next_sample_after(&mut ap, 2000, Duration::from_secs(2)).unwrap();
     assert_eq!(s3.time_usec, 3000);
     let off = FailureCommand::Inject {
         motors: Motors::One(1),
@@ -174,7 +192,7 @@ fn bad_datagrams_are_dropped_and_counted_a_late_answer_is_waited_for_and_failure
     assert_eq!(ack, CommandOutcome::Accepted);
     for k in 3..=5u64 {
         if k > 3 {
-            let s = next_sample(&mut ap, Duration::from_secs(2)).unwrap();
+            let s = next_sample_after(&mut ap, (k - 1) * 1000, Duration::from_secs(2)).unwrap();
             assert_eq!(s.time_usec, time_usec(k as f64 * 0.001));
         }
         ap.send_actuators(&answer(k * 1000, 0.5)).unwrap();

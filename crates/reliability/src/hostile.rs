@@ -250,7 +250,7 @@ impl Harness {
                         if let Request::Param { .. } = r {
                             self.counts.param_changes += 1;
                         }
-                        if !self.gcs.request(r) {
+                        if !self.gcs.request(r.clone()) {
                             self.core.request_dropped(&r, &mut self.out);
                         }
                     }
@@ -454,6 +454,9 @@ fn is_command_for_us(h: &MavHeader, m: &MavMessage) -> bool {
     is_command && (ts == 0 || ts == 1) && (tc == 0 || tc == 1)
 }
 
+/// Most items a mission may hold.
+const MISSION_MAX: usize = link::gcs::mission::MAX_ITEMS as usize;
+
 fn check_request(r: &Request) {
     match r {
         Request::Setpoint { setpoint, .. } => {
@@ -487,6 +490,34 @@ fn check_request(r: &Request) {
             );
         }
         Request::Param { value, .. } => assert!(value.is_finite(), "{r:?}"),
+        Request::Mission(m) => {
+            use fcs::mission::Action;
+            for a in &m.plan.actions {
+                let ok = match *a {
+                    Action::Takeoff { ne_m, alt_m } => {
+                        ne_m.is_none_or(|p| finite(&p)) && alt_m.is_finite()
+                    }
+                    Action::Waypoint {
+                        ne_m,
+                        alt_m,
+                        hold_s,
+                        acceptance_radius_m,
+                    } => finite(&ne_m) && finite(&[alt_m, hold_s, acceptance_radius_m]),
+                    Action::LoiterTime {
+                        ne_m,
+                        alt_m,
+                        time_s,
+                    } => ne_m.is_none_or(|p| finite(&p)) && finite(&[alt_m, time_s]),
+                    Action::Land { ne_m } => ne_m.is_none_or(|p| finite(&p)),
+                    Action::ReturnToLaunch => true,
+                    Action::ChangeSpeed { speed_m_s } => speed_m_s.is_none_or(f64::is_finite),
+                };
+                assert!(ok, "a non-finite mission item reached the flight computer: {a:?}");
+            }
+        }
+        Request::MissionCurrent(seq) => {
+            assert!(usize::from(*seq) < MISSION_MAX, "{r:?}");
+        }
         Request::Command { .. } => {}
     }
 }

@@ -245,7 +245,22 @@ impl GcsCore {
     /// Wall-clock time for the mission protocol's retries and timeouts (any fixed epoch);
     /// call it often (the hub does on every wake-up and every 50 ms).
     pub fn mission_tick(&mut self, now: std::time::Duration, out: &mut Vec<Output>) {
+        let current = self.mission.current();
         self.mission.tick(now, out);
+        self.forward_mission(current, out);
+    }
+
+    /// Hands the control loop what changed in the mission protocol: a mission accepted or
+    /// cleared (it starts at item 0), else the current item if a ground station moved it from
+    /// `current_before`.
+    fn forward_mission(&mut self, current_before: u16, out: &mut Vec<Output>) {
+        if let Some(m) = self.mission.take_changed() {
+            out.push(Output::Request(Request::Mission(m)));
+        } else if self.mission.current() != current_before {
+            out.push(Output::Request(Request::MissionCurrent(
+                self.mission.current(),
+            )));
+        }
     }
 
     /// Once a second: `MISSION_CURRENT` to every link.
@@ -396,7 +411,10 @@ impl GcsCore {
             m if mission_type_of(m) == Some(MavMissionType::MAV_MISSION_TYPE_MISSION) => {
                 let home = super::mission::home_of(&self.config.home);
                 let limit = self.params.f64(fcs::params::Param::GF_MAX_HOR_DIST);
-                match self.mission.on_message(&origin, m, &home, limit, out) {
+                let current = self.mission.current();
+                let handled = self.mission.on_message(&origin, m, &home, limit, out);
+                self.forward_mission(current, out);
+                match handled {
                     super::mission::Handled::Yes => Disposition::Handled,
                     super::mission::Handled::Refused => Disposition::Refused,
                     super::mission::Handled::Ignored => Disposition::Ignored,
@@ -566,6 +584,10 @@ impl GcsCore {
         if changed {
             out.push(Output::Send(Dest::All, self.heartbeat()));
         }
+        // The item flown (or its progress) moved: MISSION_CURRENT at once, as PX4 does.
+        if self.mission.follow_flight(&s.mission) {
+            self.mission.second(out);
+        }
         let home = self.config.home;
         for (i, l) in self.links.iter_mut().enumerate() {
             let comm = l.comm;
@@ -585,6 +607,14 @@ impl GcsCore {
                 out.push(Output::Send(
                     Dest::All,
                     encode::statustext(severity, text.as_str()),
+                ));
+            }
+            Event::MissionItemReached(seq) => {
+                out.push(Output::Send(
+                    Dest::All,
+                    MavMessage::MISSION_ITEM_REACHED(
+                        mavlink::dialects::common::MISSION_ITEM_REACHED_DATA { seq },
+                    ),
                 ));
             }
         }
@@ -620,6 +650,18 @@ impl GcsCore {
     }
 
     fn command(&mut self, origin: Origin, a: CommandArgs, out: &mut Vec<Output>) -> Disposition {
+        let current = self.mission.current();
+        let d = self.command_inner(origin, a, out);
+        self.forward_mission(current, out);
+        d
+    }
+
+    fn command_inner(
+        &mut self,
+        origin: Origin,
+        a: CommandArgs,
+        out: &mut Vec<Output>,
+    ) -> Disposition {
         let ticket = Ticket {
             origin,
             command: a.command as u16,
@@ -751,11 +793,12 @@ impl GcsCore {
                 } else if !self.latest.armed {
                     Err(CommandError::Denied("disarmed: arm first".into()))
                 } else {
-                    // The protocol and the checks are in place; the flight of an uploaded
-                    // plan is not (AUTO.MISSION flies the scenario's waypoints).
-                    Err(CommandError::Denied(
-                        "flying an uploaded mission is not supported yet".into(),
-                    ))
+                    // param1: the first item (−1: the current one), as PX4 reads it.
+                    let n = i64::try_from(self.mission.mission().items.len()).unwrap_or(0);
+                    let first = integer("param1 (first item)", p1, -1..=n - 1)?;
+                    Ok(Decoded::Vehicle(VehicleCommand::MissionStart {
+                        first: u16::try_from(first).ok(),
+                    }))
                 }
             }
             MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT => {

@@ -623,7 +623,11 @@ impl HubTask {
                     Output::Send(dest, message) => self.send(dest, &message),
                     Output::SendRawAck(dest, ack) => self.send_raw_ack(dest, &ack),
                     Output::Request(r) => {
-                        if self.requests.try_send(r).is_err() {
+                        if let Err(e) = self.requests.try_send(r) {
+                            let r = match e {
+                                std::sync::mpsc::TrySendError::Full(r)
+                                | std::sync::mpsc::TrySendError::Disconnected(r) => r,
+                            };
                             self.counters
                                 .requests_dropped
                                 .fetch_add(1, Ordering::Relaxed);

@@ -26,6 +26,7 @@ use super::core::{Dest, Output};
 use super::encode;
 use super::types::{Origin, Severity};
 use fcs::mission::{self, Home, Item, Plan};
+use fcs::modes::{MissionProgress, MissionStatus};
 use mavlink::dialects::common::{
     MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_DATA,
     MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, MavCmd, MavFrame, MavMessage,
@@ -97,6 +98,8 @@ pub struct MissionProtocol {
     now: Duration,
     /// The mission changed since the last [`MissionProtocol::take_changed`].
     changed: bool,
+    /// Where the flight of the mission is (from the control loop's snapshots).
+    progress: Option<MissionProgress>,
 }
 
 /// The legacy-frame → int-frame equivalent for the stored item (download sends INT frames).
@@ -193,15 +196,31 @@ impl MissionProtocol {
         self.current = seq;
     }
 
+    /// Follows the control loop's mission status (a snapshot's): true when the current item
+    /// or the progress changed (send `MISSION_CURRENT` now). A status for another mission
+    /// (the loop has not taken a new upload yet: other item count) is ignored.
+    pub fn follow_flight(&mut self, status: &MissionStatus) -> bool {
+        if usize::from(status.total) != self.mission.items.len() || self.changed {
+            return false;
+        }
+        let progress = (status.total > 0).then_some(status.progress);
+        let moved = status.current != self.current || progress != self.progress;
+        self.current = status.current;
+        self.progress = progress;
+        moved
+    }
+
     fn mission_current(&self) -> MavMessage {
         let total = u16::try_from(self.mission.items.len()).unwrap_or(u16::MAX);
         MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
             seq: self.current,
             total,
-            mission_state: if total == 0 {
-                MissionState::MISSION_STATE_NO_MISSION
-            } else {
-                MissionState::MISSION_STATE_NOT_STARTED
+            mission_state: match (total, self.progress) {
+                (0, _) => MissionState::MISSION_STATE_NO_MISSION,
+                (_, Some(MissionProgress::Active)) => MissionState::MISSION_STATE_ACTIVE,
+                (_, Some(MissionProgress::Paused)) => MissionState::MISSION_STATE_PAUSED,
+                (_, Some(MissionProgress::Complete)) => MissionState::MISSION_STATE_COMPLETE,
+                _ => MissionState::MISSION_STATE_NOT_STARTED,
             },
             mission_mode: 0,
             mission_id: self.id,
@@ -253,6 +272,7 @@ impl MissionProtocol {
     fn store(&mut self, mission: Mission) {
         self.mission = Arc::new(mission);
         self.current = 0;
+        self.progress = None;
         self.id = self.id.wrapping_add(1);
         self.changed = true;
     }

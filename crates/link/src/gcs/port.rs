@@ -93,6 +93,11 @@ impl ControlPort {
         self.event(Event::CommandAck { ticket, outcome });
     }
 
+    /// Sends `MISSION_ITEM_REACHED` for item `seq` to every ground tool.
+    pub fn mission_item_reached(&self, seq: u16) {
+        self.event(Event::MissionItemReached(seq));
+    }
+
     /// Sends a `STATUSTEXT` to every ground tool.
     pub fn status_text(&self, severity: Severity, text: &Text) {
         self.event(Event::StatusText {
@@ -189,6 +194,7 @@ impl Loopback {
             V::InjectFailure(_) => 420,
             V::ReturnToLaunch => 20,
             V::Reposition { .. } => 192,
+            V::MissionStart { .. } => 300,
         };
         let origin = super::types::Origin {
             link: 0,

@@ -96,7 +96,7 @@ fn texts(out: &[Output]) -> Vec<String> {
 fn requests(out: &[Output]) -> Vec<Request> {
     out.iter()
         .filter_map(|o| match o {
-            Output::Request(r) => Some(*r),
+            Output::Request(r) => Some(r.clone()),
             _ => None,
         })
         .collect()

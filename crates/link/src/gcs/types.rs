@@ -71,6 +71,12 @@ pub enum VehicleCommand {
     InjectFailure(FailureCommand),
     /// `MAV_CMD_NAV_RETURN_TO_LAUNCH`: AUTO.RTL.
     ReturnToLaunch,
+    /// `MAV_CMD_MISSION_START`: fly the uploaded mission from item param1 (`None`: the current
+    /// item; param1 = 0 and param2 = 0, MAVSDK's default, mean "from the current item" as in PX4).
+    MissionStart {
+        /// First item, if given.
+        first: Option<u16>,
+    },
     /// `MAV_CMD_DO_REPOSITION`, converted to the local NED frame around home: `None` keeps
     /// that axis's current target (NaN on the wire, or `INT32_MAX` in `COMMAND_INT` x/y).
     Reposition {
@@ -136,8 +142,14 @@ pub enum Setpoint {
 
 /// What the GCS side asks of the control loop; drained with
 /// [`crate::gcs::ControlPort::try_recv`] and applied at the next control step.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Request {
+    /// A mission was accepted (upload, or `--mission` at start-up) or cleared (no items):
+    /// AUTO.MISSION flies this one from now on.
+    Mission(std::sync::Arc<super::mission::Mission>),
+    /// A ground station set the current item (`MISSION_SET_CURRENT`,
+    /// `MAV_CMD_DO_SET_MISSION_CURRENT`).
+    MissionCurrent(u16),
     /// A command; answer it with [`crate::gcs::ControlPort::ack`] (every command must be
     /// answered).
     Command {
@@ -194,6 +206,8 @@ pub enum Event {
         /// The result.
         outcome: CommandOutcome,
     },
+    /// The mission item reached (`MISSION_ITEM_REACHED` to every link).
+    MissionItemReached(u16),
     /// A `STATUSTEXT` to every link.
     StatusText {
         /// Severity.
@@ -314,6 +328,9 @@ pub struct Snapshot {
     pub motor_fault: [bool; 4],
     /// The lost-rotor recovery.
     pub recovery: RecoveryState,
+    /// The uploaded mission's progress (`MISSION_CURRENT`; its `reached` is not used here:
+    /// reached items come as [`Event::MissionItemReached`]).
+    pub mission: fcs::modes::MissionStatus,
     /// What the sim link dropped at framing and refused by validation so far (reliability:
     /// sent to the ground as `NAMED_VALUE_INT` `SIM_DROP` / `SIM_INVAL` when they move).
     pub sim_rx_dropped: u64,
@@ -345,6 +362,7 @@ impl Default for Snapshot {
             df_hat_n: [0.0; 4],
             motor_fault: [false; 4],
             recovery: RecoveryState::Unavailable,
+            mission: fcs::modes::MissionStatus::NONE,
             sim_rx_dropped: 0,
             sim_rx_refused: 0,
         }
