@@ -236,7 +236,7 @@ def test_mission_start_is_refused_without_a_mission_and_while_disarmed(vehicle):
     assert upload(v, square(lat, lon)).type == mavlink.MAV_MISSION_ACCEPTED
     m = v.mark()
     assert v.command(mavlink.MAV_CMD_MISSION_START, 0, 0) == mavlink.MAV_RESULT_DENIED
-    assert text_since(v, m, "MISSION_START") == "MISSION_START: disarmed: arm first"
+    assert text_since(v, m, "refused") == "refused: not armed"
     assert not v.armed()
 
 

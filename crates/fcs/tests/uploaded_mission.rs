@@ -96,11 +96,7 @@ fn fly(plan: Plan, faults: FaultSchedule, fault_at_s: f64) -> (Sim, Flight) {
         // corner i; item 2's leg starts at home below the first corner's line).
         let c = usize::from(out.mission.current);
         if out.mode == FlightMode::Mission && (3..=5).contains(&c) {
-            let e = cross_track(
-                sim.horizontal().pos_ne_m,
-                CORNERS[c - 3],
-                CORNERS[c - 2],
-            );
+            let e = cross_track(sim.horizontal().pos_ne_m, CORNERS[c - 3], CORNERS[c - 2]);
             sum2 += e * e;
             n += 1;
             f.cross_track_max_m = f.cross_track_max_m.max(e);
@@ -225,8 +221,7 @@ fn refusals_change_nothing_and_a_paused_mission_resumes_at_its_item() {
     command(&mut sim, Command::Arm).unwrap();
     // Fly until the first corner is the current item and the vehicle is on its way.
     let mut out = sim.step();
-    while sim.time_s() < 30.0 && !(out.mission.current == 2 && sim.horizontal().pos_ne_m[0] > 5.0)
-    {
+    while sim.time_s() < 30.0 && !(out.mission.current == 2 && sim.horizontal().pos_ne_m[0] > 5.0) {
         out = sim.step();
     }
     assert_eq!(out.mission.progress, MissionProgress::Active);

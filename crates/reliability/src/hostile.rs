@@ -512,7 +512,10 @@ fn check_request(r: &Request) {
                     Action::ReturnToLaunch => true,
                     Action::ChangeSpeed { speed_m_s } => speed_m_s.is_none_or(f64::is_finite),
                 };
-                assert!(ok, "a non-finite mission item reached the flight computer: {a:?}");
+                assert!(
+                    ok,
+                    "a non-finite mission item reached the flight computer: {a:?}"
+                );
             }
         }
         Request::MissionCurrent(seq) => {

@@ -252,7 +252,11 @@ impl FlightControl {
         {
             run.reached = Some(seq(run.current));
             run.phase = Phase::Landed;
-            self.notice(t, Severity::Info, Text::from_str_truncated("mission complete"));
+            self.notice(
+                t,
+                Severity::Info,
+                Text::from_str_truncated("mission complete"),
+            );
         }
     }
 
@@ -479,7 +483,11 @@ impl FlightControl {
             self.landed = super::LandedState::Landing;
         }
         self.set_plan_phase(Phase::Descend);
-        self.notice(t, Severity::Info, Text::from_str_truncated("mission: landing"));
+        self.notice(
+            t,
+            Severity::Info,
+            Text::from_str_truncated("mission: landing"),
+        );
     }
 
     /// The current item is reached: report it, go on to the next at the next step.
@@ -510,7 +518,11 @@ impl FlightControl {
             run.phase = Phase::Start;
         } else {
             run.phase = Phase::Done;
-            self.notice(t, Severity::Info, Text::from_str_truncated("mission complete"));
+            self.notice(
+                t,
+                Severity::Info,
+                Text::from_str_truncated("mission complete"),
+            );
         }
     }
 }

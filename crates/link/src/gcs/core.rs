@@ -790,10 +790,10 @@ impl GcsCore {
             MavCmd::MAV_CMD_MISSION_START => {
                 if self.mission.mission().items.is_empty() {
                     Err(CommandError::Denied("no mission uploaded".into()))
-                } else if !self.latest.armed {
-                    Err(CommandError::Denied("disarmed: arm first".into()))
                 } else {
-                    // param1: the first item (−1: the current one), as PX4 reads it.
+                    // param1: the first item (−1: the current one), as PX4 reads it. Armed,
+                    // position control: the control loop's to say (a snapshot here may be
+                    // older than an arming just accepted).
                     let n = i64::try_from(self.mission.mission().items.len()).unwrap_or(0);
                     let first = integer("param1 (first item)", p1, -1..=n - 1)?;
                     Ok(Decoded::Vehicle(VehicleCommand::MissionStart {
