@@ -11,10 +11,14 @@
 //! builds the typed [`Scenario`]. A refused file gives a [`ScenarioError`] naming the file,
 //! the key (dotted path such as `fault[2].ramp_s`) and the reason.
 //!
+//! [`mission_file`] reads the other files users bring: a QGroundControl `.plan` or a
+//! `QGC WPL 110` waypoint list, into checked `fcs::mission` items.
+//!
 //! Pure: the only I/O is [`Scenario::load`] reading the file. [`Trajectory::eval`] does not
 //! allocate.
 
 mod error;
+pub mod mission_file;
 mod onboard;
 mod overrides;
 mod params;
