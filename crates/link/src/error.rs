@@ -47,6 +47,12 @@ pub enum LinkError {
         /// The link's connection string.
         endpoint: String,
     },
+    /// The mission given at start (`GcsConfig::mission`) was refused by the mission protocol.
+    #[error("mission refused: {reason}")]
+    MissionRefused {
+        /// The item and why (the protocol's STATUSTEXT).
+        reason: String,
+    },
 }
 
 /// A sim-link message whose content is refused (it is dropped and counted, the last good value

@@ -65,6 +65,11 @@ pub struct GcsConfig {
     pub peer_timeout: Duration,
     /// MAVLink 2 signing on every link (`signing.rs`); `None`: unsigned links.
     pub signing: Option<super::signing::SigningKey>,
+    /// A mission stored at start as if a ground station had uploaded it (`autopilot
+    /// --mission FILE`): checked against `home` and `GF_MAX_HOR_DIST` by the mission
+    /// protocol, downloadable with `MISSION_REQUEST_LIST`, counted by `MISSION_CURRENT`, and
+    /// reported changed to the control loop as after an upload. `None`: no mission.
+    pub mission: Option<super::mission::Mission>,
 }
 
 impl GcsConfig {
@@ -75,6 +80,57 @@ impl GcsConfig {
             .iter()
             .filter_map(|u| Endpoint::parse(u).ok())
             .collect()
+    }
+}
+
+/// Stores `items` in `core`'s mission protocol through the protocol itself: the upload a
+/// ground station would make (`gcs::mission::upload_messages`), from a sender on no link
+/// (the protocol's answers to it are dropped). The items are checked as an upload's are; a
+/// refusal is an error naming the item and the reason.
+fn preload_mission(core: &mut GcsCore, items: &[fcs::mission::Item]) -> Result<(), LinkError> {
+    use mavlink::MavHeader;
+    use mavlink::dialects::common::{MavMessage, MavMissionResult};
+    let refused = |reason: String| LinkError::MissionRefused { reason };
+    let messages = super::mission::upload_messages(items).map_err(refused)?;
+    // A ground station's ids (not ours, so not taken for an echo of our own frames).
+    let header = MavHeader {
+        system_id: 255,
+        component_id: 190,
+        sequence: 0,
+    };
+    let nowhere = SocketAddr::from((Ipv4Addr::UNSPECIFIED, 0));
+    let mut out = Vec::new();
+    let mut accepted = false;
+    let mut texts = Vec::new();
+    for m in &messages {
+        out.clear();
+        core.on_message(usize::MAX, nowhere, &header, m, &mut out);
+        for o in &out {
+            match o {
+                Output::Send(_, MavMessage::MISSION_ACK(a)) => {
+                    accepted = a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED;
+                }
+                Output::Send(_, MavMessage::STATUSTEXT(t)) => {
+                    texts.push(
+                        t.text
+                            .to_str()
+                            .unwrap_or("")
+                            .trim_end_matches('\0')
+                            .to_owned(),
+                    );
+                }
+                _ => {}
+            }
+        }
+    }
+    if accepted && core.mission().mission().items.len() == items.len() {
+        Ok(())
+    } else {
+        Err(refused(if texts.is_empty() {
+            "not stored".into()
+        } else {
+            texts.concat()
+        }))
     }
 }
 
@@ -303,7 +359,7 @@ impl Gcs {
                 None => tlog_files.push(None),
             }
         }
-        let core = GcsCore::new(
+        let mut core = GcsCore::new(
             CoreConfig {
                 home: config.home,
                 control_dt_s: config.control_dt_s,
@@ -311,6 +367,9 @@ impl Gcs {
             config.params.clone(),
             config.links.len(),
         );
+        if let Some(mission) = &config.mission {
+            preload_mission(&mut core, &mission.items)?;
+        }
         let shared = Arc::new(Shared::new(core.snapshot_period_us()));
         let counters = Arc::new(GcsCounters {
             links: config
@@ -815,6 +874,55 @@ fn signature_ok(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_preloaded_mission_is_stored_and_a_refused_one_names_the_item() {
+        use fcs::mission::{FRAME_GLOBAL_RELATIVE_ALT_INT, Item, NAV_WAYPOINT};
+        let home = GeoOrigin::PX4_SITL_HOME;
+        let wp = |seq: u16, north_e7: i32| Item {
+            seq,
+            frame: FRAME_GLOBAL_RELATIVE_ALT_INT,
+            command: NAV_WAYPOINT,
+            current: u8::from(seq == 0),
+            autocontinue: 1,
+            params: [0.0, 0.5, 0.0, 0.0],
+            x: home.lat_e7 + north_e7,
+            y: home.lon_e7,
+            z: 5.0,
+        };
+        let mut c = GcsCore::new(
+            CoreConfig {
+                home,
+                control_dt_s: 0.001,
+            },
+            ParamStore::new(),
+            1,
+        );
+        let items = [wp(0, 100), wp(1, 200)];
+        preload_mission(&mut c, &items).unwrap();
+        assert_eq!(c.mission().mission().items, items);
+        assert_eq!(c.mission().mission().plan.len(), 2);
+        // 111 m north: beyond a GF_MAX_HOR_DIST of 100 m.
+        let mut params = ParamStore::new();
+        params
+            .set_param(fcs::params::Param::GF_MAX_HOR_DIST, 100.0)
+            .unwrap();
+        let mut c = GcsCore::new(
+            CoreConfig {
+                home,
+                control_dt_s: 0.001,
+            },
+            params,
+            1,
+        );
+        let far = [wp(0, 100), wp(1, 10_000)];
+        let e = preload_mission(&mut c, &far).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "mission refused: mission item 1: 111 m from home > 100 m"
+        );
+        assert!(c.mission().mission().items.is_empty());
+    }
 
     #[test]
     fn a_peer_receives_frames_in_the_order_of_their_sequence_numbers() {

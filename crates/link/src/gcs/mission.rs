@@ -520,6 +520,53 @@ pub fn home_of(origin: &crate::sim::GeoOrigin) -> Home {
     }
 }
 
+/// The messages a ground station sends to upload `items` (`seq` = index): `MISSION_COUNT`,
+/// then every item as `MISSION_ITEM_INT`, in order. Given to [`MissionProtocol::on_message`]
+/// one after the other from one sender, each item answers the request the message before it
+/// caused, so the mission is checked and stored exactly as an upload is (`mission_id`
+/// advanced, [`MissionProtocol::take_changed`] reporting it): how a mission given at start
+/// (`autopilot --mission FILE`, `GcsConfig::mission`) is stored. `Err`: an item whose command
+/// or frame MAVLink cannot name, or more than [`MAX_ITEMS`] items.
+pub fn upload_messages(items: &[Item]) -> Result<Vec<MavMessage>, String> {
+    use crate::sim::{AUTOPILOT_COMPONENT_ID, SYSTEM_ID};
+    let count = u16::try_from(items.len())
+        .ok()
+        .filter(|&n| n <= MAX_ITEMS)
+        .ok_or_else(|| format!("{} items: at most {MAX_ITEMS}", items.len()))?;
+    let mut out = Vec::with_capacity(items.len() + 1);
+    out.push(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count,
+        target_system: SYSTEM_ID,
+        target_component: AUTOPILOT_COMPONENT_ID,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
+    }));
+    for (seq, it) in (0..count).zip(items) {
+        let command = MavCmd::from_u16(it.command)
+            .ok_or_else(|| format!("item {seq}: command {} unknown to MAVLink", it.command))?;
+        let frame = MavFrame::from_u8(it.frame)
+            .ok_or_else(|| format!("item {seq}: frame {} unknown to MAVLink", it.frame))?;
+        out.push(MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+            param1: it.params[0],
+            param2: it.params[1],
+            param3: it.params[2],
+            param4: it.params[3],
+            x: it.x,
+            y: it.y,
+            z: it.z,
+            seq,
+            command,
+            target_system: SYSTEM_ID,
+            target_component: AUTOPILOT_COMPONENT_ID,
+            frame,
+            current: it.current,
+            autocontinue: it.autocontinue,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }));
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -835,5 +882,51 @@ mod tests {
         let want = o.to_ned_m(lat, lon, o.alt_mm);
         let got = h.to_ne_m(lat, lon);
         assert!((got[0] - want.x).abs() < 1e-9 && (got[1] - want.y).abs() < 1e-9);
+    }
+
+    #[test]
+    fn upload_messages_store_a_mission_as_a_ground_station_upload_does() {
+        let items: Vec<Item> = [wp(0, 1000, 5.0), wp(1, 2000, 6.0)]
+            .iter()
+            .map(item_of_int)
+            .collect();
+        let mut p = MissionProtocol::default();
+        let mut acked = Vec::new();
+        for m in upload_messages(&items).unwrap() {
+            let (h, out) = run(&mut p, m);
+            assert_eq!(h, Handled::Yes);
+            acked.extend(acks(&out));
+        }
+        assert_eq!(acked, [MavMissionResult::MAV_MISSION_ACCEPTED]);
+        assert!(!p.uploading());
+        let m = p.take_changed().expect("marked changed");
+        // (Debug: param4 is NaN, "unset", in both.)
+        assert_eq!(format!("{:?}", m.items), format!("{items:?}"));
+        assert_eq!(m.plan.len(), 2);
+        let mut out = Vec::new();
+        p.second(&mut out);
+        let [Output::Send(_, MavMessage::MISSION_CURRENT(c))] = out.as_slice() else {
+            panic!("{out:?}")
+        };
+        assert_eq!(c.total, 2);
+        // A refused item is refused as in an upload: the stored mission stays.
+        let mut bad = items.clone();
+        bad[1].z = f32::NAN;
+        let mut out = Vec::new();
+        for m in upload_messages(&bad).unwrap() {
+            out.extend(run(&mut p, m).1);
+        }
+        assert_eq!(acks(&out), [MavMissionResult::MAV_MISSION_INVALID_PARAM7]);
+        assert!(p.take_changed().is_none());
+        assert_eq!(format!("{:?}", p.mission().items), format!("{items:?}"));
+        // What MAVLink cannot carry is refused before.
+        let unknown = Item {
+            command: 1,
+            ..items[0]
+        };
+        assert_eq!(
+            upload_messages(&[unknown]),
+            Err("item 0: command 1 unknown to MAVLink".into())
+        );
     }
 }

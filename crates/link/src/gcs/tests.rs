@@ -1310,6 +1310,7 @@ mod loopback {
             tlog_dir: Some(dir.path().to_path_buf()),
             peer_timeout: Duration::from_secs(30),
             signing: None,
+            mission: None,
         })
         .unwrap();
         let addr = gcs.local_addrs()[0];
