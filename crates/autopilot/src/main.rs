@@ -95,6 +95,12 @@ struct Args {
     /// counted (docs/reliability.md).
     #[arg(long, value_name = "FILE")]
     signing_key: Option<PathBuf>,
+    /// Mission file (a QGroundControl .plan, or a QGC WPL 110 waypoint list): read at start,
+    /// checked against home and GF_MAX_HOR_DIST, and stored as if a ground station had
+    /// uploaded it (MISSION_REQUEST_LIST downloads it). A refused file stops the start with the
+    /// file, the line or item, and the reason. Needs a GCS link.
+    #[arg(long, value_name = "FILE")]
+    mission: Option<PathBuf>,
 }
 
 /// The GCS links of `--gcs`: PX4's pair when none is given, nothing for `none`.
@@ -192,6 +198,7 @@ fn run(args: Args, shutdown: &rt::Shutdown) -> anyhow::Result<ExitCode> {
             .as_deref()
             .map(link::gcs::SigningKey::load)
             .transpose()?,
+        mission: args.mission.clone(),
     };
     if let Some(dir) = &args.log_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;

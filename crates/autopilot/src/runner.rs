@@ -89,6 +89,10 @@ pub struct Options {
     pub home: Option<GeoOrigin>,
     /// MAVLink 2 signing of every GCS link (`--signing-key`); `None`: unsigned.
     pub signing_key: Option<link::gcs::SigningKey>,
+    /// A mission file (`--mission`: QGroundControl `.plan` or `QGC WPL 110`), read at start,
+    /// checked against home and `GF_MAX_HOR_DIST`, and stored as if a ground station had
+    /// uploaded it; needs a GCS link. `None`: no mission until one is uploaded.
+    pub mission: Option<std::path::PathBuf>,
 }
 
 /// Why the run ended.
@@ -557,31 +561,74 @@ impl FlightLoop<'_> {
     }
 }
 
+/// The mission file at `path` (`--mission`), read and checked against `home` and the
+/// parameters' `GF_MAX_HOR_DIST`, as the GCS side will store it. Refused: the file, the line
+/// or item, and the reason.
+pub fn load_mission(
+    path: &std::path::Path,
+    home: &GeoOrigin,
+    params: &fcs::params::ParamStore,
+    have_gcs: bool,
+) -> anyhow::Result<link::gcs::mission::Mission> {
+    anyhow::ensure!(
+        have_gcs,
+        "--mission {}: needs a GCS link (the mission is stored as a ground station's upload)",
+        path.display()
+    );
+    let limit = params.f64(fcs::params::Param::GF_MAX_HOR_DIST);
+    let m = scenario::mission_file::load(path, &link::gcs::mission::home_of(home), limit)
+        .context("refused mission file")?;
+    let max = usize::from(link::gcs::mission::MAX_ITEMS);
+    anyhow::ensure!(
+        m.items.len() <= max,
+        "refused mission file: {}: {} items, at most {max}",
+        path.display(),
+        m.items.len()
+    );
+    eprintln!(
+        "autopilot: mission {}: {} items, stored as uploaded",
+        path.display(),
+        m.items.len()
+    );
+    Ok(link::gcs::mission::Mission {
+        items: m.items,
+        plan: m.plan,
+    })
+}
+
 /// Flies `scenario` as `options` say until the plant stops, the link goes quiet, or a signal.
 pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyhow::Result<Summary> {
-    let mut link = AutopilotLink::open(&options.sim, options.connect_timeout, options.origin)
-        .context("opening the sim link")?;
-    link.transport().set_spin(options.spin);
     let (params, problems) =
         crate::flight_computer::load_params(scenario, options.law, options.params_path.as_deref())?;
     for p in &problems {
         eprintln!("autopilot: {p}");
     }
+    let home = options
+        .home
+        .or(options.origin)
+        .unwrap_or(GeoOrigin::PX4_SITL_HOME);
+    // Before any link opens: a broken mission file stops the start.
+    let mission = options
+        .mission
+        .as_deref()
+        .map(|path| load_mission(path, &home, &params, !options.gcs.is_empty()))
+        .transpose()?;
+    let mut link = AutopilotLink::open(&options.sim, options.connect_timeout, options.origin)
+        .context("opening the sim link")?;
+    link.transport().set_spin(options.spin);
     let (gcs, port) = if options.gcs.is_empty() {
         (None, None)
     } else {
         let (gcs, port) = Gcs::start(GcsConfig {
             links: options.gcs.clone(),
-            home: options
-                .home
-                .or(options.origin)
-                .unwrap_or(GeoOrigin::PX4_SITL_HOME),
+            home,
             control_dt_s: 1.0 / options.rate_hz,
             params: params.clone(),
             params_path: options.params_path.clone(),
             tlog_dir: options.tlog_dir.clone(),
             peer_timeout: link::gcs::hub::DEFAULT_PEER_TIMEOUT,
             signing: options.signing_key.clone(), // reliability: --signing-key
+            mission,
         })
         .context("opening the GCS links")?;
         (Some(gcs), Some(port))

@@ -1,7 +1,7 @@
 //! Mission files as ground stations write them, read into `fcs::mission` items and checked
 //! with the checks of a MAVLink upload (`fcs::mission::check_item`, through
 //! `fcs::mission::plan`): a QGroundControl `.plan` (JSON) or a `QGC WPL 110` waypoint list
-//! (the `.waypoints`/`.txt` files of QGroundControl and MAVProxy).
+//! (the `.waypoints`/`.txt` files of Mission Planner and MAVProxy's `wp save`).
 //!
 //! - `.plan`: `mission.items[]`, each `"type": "SimpleItem"` with `command`, `frame`,
 //!   `params` (7 numbers, `null` for NaN: "unset") and `autoContinue`. `ComplexItem`s

@@ -12,6 +12,9 @@
 //! Files in `--log-dir` (default `out/up`): `gcsN-….tlog` per GCS link, `params.txt` (unless
 //! `--params`), `plant-sim.log` and `autopilot.log`, and with `--logs` the per-step
 //! `flight.csv` and `truth.csv`.
+//!
+//! `--mission FILE` (a QGroundControl `.plan` or a `QGC WPL 110` list, `scenario::mission_file`)
+//! is checked before anything starts and passed to the autopilot, which stores it as an upload.
 
 use crate::run::{Binaries, ChildGuard, tail};
 use anyhow::{Context, bail};
@@ -74,6 +77,11 @@ pub struct UpArgs {
     /// digits in FILE (docs/reliability.md).
     #[arg(long, value_name = "FILE")]
     pub signing_key: Option<PathBuf>,
+    /// Mission file, a QGroundControl .plan or a QGC WPL 110 waypoint list: checked here
+    /// before anything starts, then stored by the autopilot as if a ground station had
+    /// uploaded it. Arm and switch to AUTO.MISSION (or send MAV_CMD_MISSION_START) to fly it.
+    #[arg(long, value_name = "FILE")]
+    pub mission: Option<PathBuf>,
 }
 
 fn stderr_to(path: &Path) -> anyhow::Result<Stdio> {
@@ -105,6 +113,29 @@ fn wait_both(a: &mut ChildGuard, b: &mut ChildGuard, grace: Duration) {
     }
 }
 
+/// Checks the mission file at `path` as the autopilot will (`autopilot --mission`): against
+/// home (PX4 SITL's, where `sil up` puts the vehicle) and the `GF_MAX_HOR_DIST` the autopilot
+/// will start with (the scenario's parameters, then the parameter file's if it reads).
+/// Returns the number of items.
+fn check_mission(path: &Path, scenario: &Scenario, params_path: &Path) -> anyhow::Result<usize> {
+    let (mut params, _) = scenario::initial_params(scenario, dobc::Law::Dobc);
+    if let Ok(text) = std::fs::read_to_string(params_path) {
+        // A file the autopilot refuses stops it with its own message; here only its limit.
+        let _ = params.load_text(&text);
+    }
+    let limit = params.f64(fcs::params::Param::GF_MAX_HOR_DIST);
+    let home = link::gcs::mission::home_of(&link::GeoOrigin::PX4_SITL_HOME);
+    let m = scenario::mission_file::load(path, &home, limit).context("refused mission file")?;
+    let max = usize::from(link::gcs::mission::MAX_ITEMS);
+    anyhow::ensure!(
+        m.items.len() <= max,
+        "refused mission file: {}: {} items, at most {max}",
+        path.display(),
+        m.items.len()
+    );
+    Ok(m.items.len())
+}
+
 /// Runs `sil up` until SIGINT/SIGTERM or until one of the processes ends.
 pub fn main(args: &UpArgs) -> anyhow::Result<ExitCode> {
     crate::run::check_speed(args.speed)?;
@@ -130,6 +161,11 @@ pub fn main(args: &UpArgs) -> anyhow::Result<ExitCode> {
         .params
         .clone()
         .unwrap_or_else(|| log_dir.join("params.txt"));
+    let mission = args
+        .mission
+        .as_deref()
+        .map(|path| check_mission(path, &scenario, &params))
+        .transpose()?;
     let (plant_log, autopilot_log) = (log_dir.join("plant-sim.log"), log_dir.join("autopilot.log"));
 
     let mut plant_cmd = crate::run::child_command(&bins.plant_sim);
@@ -175,6 +211,9 @@ pub fn main(args: &UpArgs) -> anyhow::Result<ExitCode> {
     if let Some(key) = &args.signing_key {
         autopilot_cmd.arg("--signing-key").arg(key); // reliability: signing
     }
+    if let Some(path) = &args.mission {
+        autopilot_cmd.arg("--mission").arg(path);
+    }
     if args.logs {
         autopilot_cmd
             .arg("--flight-log")
@@ -212,6 +251,12 @@ pub fn main(args: &UpArgs) -> anyhow::Result<ExitCode> {
     eprintln!(
         "sil up: vehicle disarmed on the ground at home (47.3977420 N, 8.5455940 E, 488 m); GCS links: {links}"
     );
+    if let (Some(path), Some(n)) = (&args.mission, mission) {
+        eprintln!(
+            "sil up: mission {} ({n} items) stored as uploaded: arm, then AUTO.MISSION or MAV_CMD_MISSION_START flies it",
+            path.display()
+        );
+    }
     eprintln!(
         "sil up: logs and parameters in {}; Ctrl-C stops",
         log_dir.display()
