@@ -669,12 +669,10 @@ mod tests {
             "mission.items[0]: 20 m from home > 10 m (GF_MAX_HOR_DIST)"
         );
         // The second item is named by its index.
-        let two = format!(
-            r#"{{"fileType": "Plan", "mission": {{"items": [
-                {{"type": "SimpleItem", "command": 20, "frame": 2, "params": [0,0,0,0,0,0,0]}},
-                {{"type": "SimpleItem", "command": 16, "frame": 1, "params": [0,0,0,0,47.4,8.5,5]}}]}}}}"#
-        );
-        let e = refused(&two);
+        let two = r#"{"fileType": "Plan", "mission": {"items": [
+                {"type": "SimpleItem", "command": 20, "frame": 2, "params": [0,0,0,0,0,0,0]},
+                {"type": "SimpleItem", "command": 16, "frame": 1, "params": [0,0,0,0,47.4,8.5,5]}]}}"#;
+        let e = refused(two);
         assert_eq!(e.place, Place::Item(1));
         assert!(e.reason.starts_with("frame 1 unsupported;"), "{e}");
     }
