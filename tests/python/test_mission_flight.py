@@ -5,8 +5,10 @@ motor 1 injected at mid-mission; every MISSION_ITEM_REACHED in order, each corne
 its radius, MISSION_CURRENT active then complete, and the vehicle lands home and disarms."""
 
 import math
+from pathlib import Path
 
-from ftquad_gcs import mavlink
+from conftest import free_udp_port
+from ftquad_gcs import Vehicle, mavlink
 from test_mission_protocol import ANSWER_S, home, item, north_e7, text_since, upload
 
 #: Wall-clock bound of the whole flight [s]: about 50 s of sim time at the tests' 5× speed is
@@ -88,7 +90,8 @@ def test_mission_start_from_an_item_and_a_bad_item_number(vehicle):
     m = v.mark()
     assert v.command(mavlink.MAV_CMD_MISSION_START, 9, 0) == mavlink.MAV_RESULT_DENIED
     assert text_since(v, m, "MISSION_START") == "MISSION_START: param1 (first item) = 9 is outside -1..=6"
-    assert v.armed() and v.mode() != "AUTO.MISSION"
+    v.wait_armed(True, ANSWER_S)
+    assert v.mode() != "AUTO.MISSION"
     # From item 1 (skip the takeoff item: the first corner's climb takes off).
     m = v.mark()
     assert v.command(mavlink.MAV_CMD_MISSION_START, 1, 0) == mavlink.MAV_RESULT_ACCEPTED
@@ -101,3 +104,24 @@ def test_mission_start_from_an_item_and_a_bad_item_number(vehicle):
     assert [r.seq for r in v.since(m, "MISSION_ITEM_REACHED")] == [5]
     p = v.latest("LOCAL_POSITION_NED")
     assert math.hypot(p.x, p.y) < 0.6
+
+
+def test_a_plan_file_given_to_sil_up_is_flown_on_arming(start_sim, tmp_path):
+    """``sil up --mission scenarios/square.plan``: AUTO.MISSION is selected on the ground, so
+    arming flies the shipped square (takeoff, 5 m/s, four corners held 1 s, land at home)."""
+    plan = Path(__file__).resolve().parents[2] / "scenarios" / "square.plan"
+    port = free_udp_port()
+    sim = start_sim([f"udpout:127.0.0.1:{port}"], extra=["--mission", str(plan)])
+    with Vehicle.connect(f"udpin:127.0.0.1:{port}") as v:
+        v.wait_heartbeat(timeout=20)
+        v.wait("SYS_STATUS", 20, lambda s: s.onboard_control_sensors_health & 1)
+        v.wait_mode("AUTO.MISSION", ANSWER_S)
+        assert not v.armed()
+        cur = v.wait("MISSION_CURRENT", ANSWER_S, lambda c: c.total > 0)
+        assert cur.mission_state == mavlink.MISSION_STATE_NOT_STARTED, sim.log()
+        m = v.mark()
+        v.arm()
+        v.wait_disarmed(timeout=FLIGHT_S, since=m)
+        assert [r.seq for r in v.since(m, "MISSION_ITEM_REACHED")] == list(range(cur.total))
+        p = v.latest("LOCAL_POSITION_NED")
+        assert math.hypot(p.x, p.y) < 0.5, f"landed at ({p.x:.2f}, {p.y:.2f}) m"

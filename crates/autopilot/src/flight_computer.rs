@@ -110,6 +110,9 @@ pub struct FlightComputer {
     fc: Option<FlightControl>,
     /// A mission accepted (or cleared) before the first state created `fc`.
     pending_plan: Option<Option<fcs::mission::Plan>>,
+    /// Select AUTO.MISSION (disarmed) as soon as the mission is loaded, so that arming flies
+    /// it (`--mission`).
+    mission_on_arm: bool,
     dobc: Option<Dobc>,
     detector: FaultDetector,
     detector_params: DetectorParams,
@@ -292,6 +295,7 @@ impl FlightComputer {
             params,
             fc: None,
             pending_plan: None,
+            mission_on_arm: false,
             dobc: None,
             detector: FaultDetector::new(),
             recovery: recovery_switch(scenario),
@@ -612,6 +616,12 @@ impl FlightComputer {
         self.drain_notices();
     }
 
+    /// With a mission given at start (`--mission`): AUTO.MISSION is selected, disarmed, once the
+    /// mission and the first state are in, so arming flies it.
+    pub fn select_mission_on_arm(&mut self) {
+        self.mission_on_arm = true;
+    }
+
     /// A ground station set the current mission item.
     fn mission_current(&mut self, seq: u16) {
         let Some(fc) = self.fc.as_mut() else { return };
@@ -730,6 +740,12 @@ impl FlightComputer {
         };
         fc.set_three_rotors(three_rotors);
         let out = fc.step(&inputs, &self.params);
+        if self.mission_on_arm && fc.has_plan() && !out.armed {
+            let cmd = Command::SetMode(FlightMode::Mission);
+            if fc.command(cmd, t_s, &xi, true, &self.params).is_ok() {
+                self.mission_on_arm = false;
+            }
+        }
         if out.just_armed {
             self.yaw_offset_rad = yaw_offset(xi.xi1[2], self.initial_yaw_rad);
         }

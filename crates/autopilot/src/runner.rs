@@ -660,9 +660,13 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
         }
         None => None,
     };
+    let mut computer = FlightComputer::new(scenario, options.rate_hz, params, options.start, port);
+    if options.mission.is_some() {
+        computer.select_mission_on_arm();
+    }
     let mut flight = FlightLoop {
         options,
-        computer: FlightComputer::new(scenario, options.rate_hz, params, options.start, port),
+        computer,
         link,
         log,
         ulog,

@@ -87,7 +87,10 @@ impl GcsConfig {
 /// ground station would make (`gcs::mission::upload_messages`), from a sender on no link
 /// (the protocol's answers to it are dropped). The items are checked as an upload's are; a
 /// refusal is an error naming the item and the reason.
-fn preload_mission(core: &mut GcsCore, items: &[fcs::mission::Item]) -> Result<(), LinkError> {
+fn preload_mission(
+    core: &mut GcsCore,
+    items: &[fcs::mission::Item],
+) -> Result<Vec<Request>, LinkError> {
     use mavlink::MavHeader;
     use mavlink::dialects::common::{MavMessage, MavMissionResult};
     let refused = |reason: String| LinkError::MissionRefused { reason };
@@ -102,11 +105,14 @@ fn preload_mission(core: &mut GcsCore, items: &[fcs::mission::Item]) -> Result<(
     let mut out = Vec::new();
     let mut accepted = false;
     let mut texts = Vec::new();
+    let mut requests = Vec::new();
     for m in &messages {
         out.clear();
         core.on_message(usize::MAX, nowhere, &header, m, &mut out);
         for o in &out {
             match o {
+                // The accepted mission for the control loop (sent once the channel is open).
+                Output::Request(r) => requests.push(r.clone()),
                 Output::Send(_, MavMessage::MISSION_ACK(a)) => {
                     accepted = a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED;
                 }
@@ -124,7 +130,7 @@ fn preload_mission(core: &mut GcsCore, items: &[fcs::mission::Item]) -> Result<(
         }
     }
     if accepted && core.mission().mission().items.len() == items.len() {
-        Ok(())
+        Ok(requests)
     } else {
         Err(refused(if texts.is_empty() {
             "not stored".into()
@@ -367,9 +373,10 @@ impl Gcs {
             config.params.clone(),
             config.links.len(),
         );
-        if let Some(mission) = &config.mission {
-            preload_mission(&mut core, &mission.items)?;
-        }
+        let preloaded = match &config.mission {
+            Some(mission) => preload_mission(&mut core, &mission.items)?,
+            None => Vec::new(),
+        };
         let shared = Arc::new(Shared::new(core.snapshot_period_us()));
         let counters = Arc::new(GcsCounters {
             links: config
@@ -380,6 +387,10 @@ impl Gcs {
             ..Default::default()
         });
         let (req_tx, req_rx) = std::sync::mpsc::sync_channel::<Request>(REQUEST_QUEUE);
+        for r in preloaded {
+            // An empty queue of REQUEST_QUEUE places: the one mission request fits.
+            let _ = req_tx.try_send(r);
+        }
         let (snap_tx, snap_rx) = tokio::sync::mpsc::channel::<Snapshot>(SNAPSHOT_QUEUE);
         let (ev_tx, ev_rx) = tokio::sync::mpsc::channel::<Event>(EVENT_QUEUE);
         let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
