@@ -13,6 +13,7 @@ mavsdk = pytest.importorskip("mavsdk")
 from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.plugins.action import Action, ActionError  # noqa: E402
 from mavsdk.plugins.failure import Failure, FailureError, FailureType, FailureUnit  # noqa: E402
+from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan  # noqa: E402
 from mavsdk.plugins.offboard import (  # noqa: E402
     Attitude,
     Offboard,
@@ -228,3 +229,41 @@ def test_goto_location_offboard_north_east_then_return_to_launch(system):
     n, e = ne()
     # The goal is 0.5 m from home; the pymavlink RTL test measures < 1 cm.
     assert math.hypot(n, e) < 0.5, (n, e)
+
+
+def test_mission_upload_start_progress_finished_and_return(system):
+    """Mission: a 20 m square at 5 m, 5 m/s, 0.5 m acceptance radius, return to launch after
+    it (MAVSDK appends NAV_RETURN_TO_LAUNCH); uploaded, downloaded back, started from the
+    ground (the first waypoint's climb takes off), progress counted up to the total, finished,
+    landed home and disarmed. (The flight through a motor loss is pymavlink's test: MAVSDK's
+    failure plugin can only ask for the default 50 % loss, which this mission at 5 m/s does not
+    survive: docs/ground-station.md.)"""
+    mission, action, tel = Mission(system), Action(system), Telemetry(system)
+    until(lambda: tel.health().is_armable, 10, "armable")
+    corners = [(20.0, 0.0), (20.0, 20.0), (0.0, 20.0), (0.0, 0.0)]
+    r = 6_378_137.0  # the autopilot's flat earth (docs/ground-station.md)
+
+    def at(n, e):
+        lat = HOME[0] + math.degrees(n / r)
+        lon = HOME[1] + math.degrees(e / (r * math.cos(math.radians(HOME[0]))))
+        return MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=5.0, speed_m_s=5.0,
+                           is_fly_through=False, acceptance_radius_m=0.5)
+
+    mission.set_return_to_launch_after_mission(True)
+    mission.upload_mission(MissionPlan([at(n, e) for n, e in corners]))
+    back = mission.download_mission()
+    assert len(back.mission_items) == 4
+    assert abs(back.mission_items[1].longitude_deg - at(20.0, 20.0).longitude_deg) < 1e-7
+    assert mission.is_mission_finished() is False
+
+    action.arm()
+    until(tel.armed, 5, "armed")
+    mission.start_mission()
+    until(lambda: tel.flight_mode() == FlightMode.MISSION, 5, "MISSION")
+    until(lambda: mission.mission_progress().current >= 2, 120, lambda: f"item 2: {mission.mission_progress()}")
+    until(mission.is_mission_finished, 120, lambda: f"finished: {mission.mission_progress()}")
+    progress = mission.mission_progress()
+    assert progress.current == progress.total == 4, (progress.current, progress.total)
+    until(lambda: not tel.armed(), 120, "disarmed after the return")
+    p = tel.position_velocity_ned().position
+    assert math.hypot(p.north_m, p.east_m) < 0.5, (p.north_m, p.east_m)
