@@ -10,6 +10,7 @@ docs/ground-station.md lists the same commands and what does not work (and why).
 from __future__ import annotations
 
 import codecs
+import math
 import os
 import re
 import signal
@@ -357,3 +358,31 @@ def test_mavproxy_refused_param_set_and_frame_order(mavproxy_and_vehicle):
     packets, lost = link_counts(mp)
     assert packets > 500, packets
     assert lost == 0, (packets, lost)
+
+
+def test_mavproxy_wp_load_then_mission_start_flies_the_square(mavproxy_and_vehicle):
+    """``wp load scenarios/square.waypoints`` (QGC WPL 110, as MAVProxy writes it), ``arm
+    throttle``, then the mission started with MAV_CMD_MISSION_START: every item reached, landed
+    at home, disarmed. (``mode AUTO`` is ArduCopter's number 3 for a generic autopilot, which
+    PX4's numbering reads as POSCTL: docs/ground-station.md.)"""
+    mp, v = mavproxy_and_vehicle
+    mp.expect(r"Detected vehicle 1:1 on link 0", timeout=15)
+    mp.expect(r"Received (\d+) parameters", timeout=20)
+    wpl = Path(__file__).resolve().parents[2] / "scenarios" / "square.waypoints"
+    m = mp.send(f"wp load {wpl}")
+    mp.expect(r"Loaded (\d+) waypoints", timeout=10, since=m)
+    mp.expect(r"Sent all (\d+) waypoints", timeout=20, since=m)
+    cur = v.wait("MISSION_CURRENT", 10, lambda c: c.total > 0)
+    m = mp.send("arm throttle")
+    mp.expect(r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED", since=m)
+    mark = v.mark()
+    m = mp.send("long MAV_CMD_MISSION_START")
+    mp.expect(r"Got COMMAND_ACK: MISSION_START: ACCEPTED", since=m)
+    mp.expect(rf"Mode\({custom_mode('AUTO.MISSION')}\)", since=m)
+    mp.expect(r"AP: mission complete", timeout=120, since=m)
+    mp.expect(r"AP: landed, disarmed", timeout=30, since=m)
+    v.wait_disarmed(timeout=10, since=mark)
+    reached = [r.seq for r in v.since(mark, "MISSION_ITEM_REACHED")]
+    assert reached == list(range(cur.total)), (reached, cur.total)
+    p = v.latest("LOCAL_POSITION_NED")
+    assert math.hypot(p.x, p.y) < 0.5, (p.x, p.y)
