@@ -362,8 +362,8 @@ def test_mavproxy_refused_param_set_and_frame_order(mavproxy_and_vehicle):
 
 def test_mavproxy_wp_load_then_mission_start_flies_the_square(mavproxy_and_vehicle):
     """``wp load scenarios/square.waypoints`` (QGC WPL 110, as MAVProxy writes it), ``arm
-    throttle``, then the mission started with MAV_CMD_MISSION_START: every item reached, landed
-    at home, disarmed. (``mode AUTO`` is ArduCopter's number 3 for a generic autopilot, which
+    throttle``, then the mission started with MAV_CMD_MISSION_START, a 30 % loss of motor 1
+    injected on the way: every item reached, landed at home, disarmed. (``mode AUTO`` is ArduCopter's number 3 for a generic autopilot, which
     PX4's numbering reads as POSCTL: docs/ground-station.md.)"""
     mp, v = mavproxy_and_vehicle
     mp.expect(r"Detected vehicle 1:1 on link 0", timeout=15)
@@ -379,6 +379,12 @@ def test_mavproxy_wp_load_then_mission_start_flies_the_square(mavproxy_and_vehic
     m = mp.send("long MAV_CMD_MISSION_START")
     mp.expect(r"Got COMMAND_ACK: MISSION_START: ACCEPTED", since=m)
     mp.expect(rf"Mode\({custom_mode('AUTO.MISSION')}\)", since=m)
+    # On the second side (item 4 of MAVProxy's numbering, which counts the home row): 30 % of
+    # motor 1 lost; the detector's STATUSTEXT shows it was felt.
+    mp.expect(r"AP: mission: item 4", timeout=60, since=m)
+    f = mp.send("long MAV_CMD_INJECT_FAILURE 101 5 1 0.3 0")
+    mp.expect(r"Got COMMAND_ACK: INJECT_FAILURE: ACCEPTED", since=f)
+    mp.expect(r"AP: motor 1: thrust loss \d+ %", timeout=10, since=f)
     mp.expect(r"AP: mission complete", timeout=120, since=m)
     mp.expect(r"AP: landed, disarmed", timeout=30, since=m)
     v.wait_disarmed(timeout=10, since=mark)

@@ -2,6 +2,7 @@
 telemetry, arm, take off, offboard position, attitude and velocity setpoints, parameters, the
 failure plugin, land. What works and what does not is summarised in docs/ground-station.md."""
 
+import json
 import math
 import time
 
@@ -13,6 +14,7 @@ mavsdk = pytest.importorskip("mavsdk")
 from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.plugins.action import Action, ActionError  # noqa: E402
 from mavsdk.plugins.failure import Failure, FailureError, FailureType, FailureUnit  # noqa: E402
+from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage  # noqa: E402
 from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan  # noqa: E402
 from mavsdk.plugins.offboard import (  # noqa: E402
     Attitude,
@@ -235,10 +237,13 @@ def test_mission_upload_start_progress_finished_and_return(system):
     """Mission: a 20 m square at 5 m, 5 m/s, 0.5 m acceptance radius, return to launch after
     it (MAVSDK appends NAV_RETURN_TO_LAUNCH); uploaded, downloaded back, started from the
     ground (the first waypoint's climb takes off), progress counted up to the total, finished,
-    landed home and disarmed. (The flight through a motor loss is pymavlink's test: MAVSDK's
-    failure plugin can only ask for the default 50 % loss, which this mission at 5 m/s does not
-    survive: docs/ground-station.md.)"""
-    mission, action, tel = Mission(system), Action(system), Telemetry(system)
+    landed home and disarmed, through a 30 % loss of motor 1 injected on the second side.
+    MAVSDK's failure plugin can only ask for the default 50 % (param4 NaN), so the 30 % goes as
+    a COMMAND_LONG through the MavlinkDirect plugin; DF1 is read the same way."""
+    mission, action, tel, direct = Mission(system), Action(system), Telemetry(system), MavlinkDirect(system)
+    df1 = []
+    direct.subscribe_message("NAMED_VALUE_FLOAT", lambda msg, _: (
+        (f := json.loads(msg.fields_json)).get("name", "").rstrip("\x00") == "DF1" and df1.append(f["value"])))
     until(lambda: tel.health().is_armable, 10, "armable")
     corners = [(20.0, 0.0), (20.0, 20.0), (0.0, 20.0), (0.0, 0.0)]
     r = 6_378_137.0  # the autopilot's flat earth (docs/ground-station.md)
@@ -261,9 +266,16 @@ def test_mission_upload_start_progress_finished_and_return(system):
     mission.start_mission()
     until(lambda: tel.flight_mode() == FlightMode.MISSION, 5, "MISSION")
     until(lambda: mission.mission_progress().current >= 2, 120, lambda: f"item 2: {mission.mission_progress()}")
+    inject = {"target_system": 1, "target_component": 1, "command": 420, "confirmation": 0, "param1": 101.0,
+              "param2": 5.0, "param3": 1.0, "param4": 0.3, "param5": 0.0, "param6": 0.0, "param7": 0.0}
+    n_before = len(df1)
+    direct.send_message(MavlinkMessage(message_name="COMMAND_LONG", system_id=245, component_id=190,
+                                       target_system_id=1, target_component_id=1, fields_json=json.dumps(inject)))
     until(mission.is_mission_finished, 120, lambda: f"finished: {mission.mission_progress()}")
     progress = mission.mission_progress()
     assert progress.current == progress.total == 4, (progress.current, progress.total)
+    # Felt: DF1 after the injection reaches the loss (30 % of ≈ 4.4 N at hover ≈ −1.3 N).
+    assert min(df1[n_before:], default=0.0) < -1.0, f"DF1 only {min(df1[n_before:], default=0.0):.2f} N"
     until(lambda: not tel.armed(), 120, "disarmed after the return")
     p = tel.position_velocity_ned().position
     assert math.hypot(p.north_m, p.east_m) < 0.5, (p.north_m, p.east_m)
