@@ -1509,10 +1509,8 @@ impl FlightControl {
                     self.notice(t, Severity::Info, Text::from_str_truncated("RTL: landing"));
                 }
             }
-            FlightMode::Mission if self.flying_plan() && !self.landing() => {
-                if state_ok {
-                    self.plan_step(t, &state, p);
-                }
+            FlightMode::Mission if state_ok && self.flying_plan() && !self.landing() => {
+                self.plan_step(t, &state, p);
             }
             _ if self.landing() => {
                 if let Some(td) = self.touched_down_at_s {
