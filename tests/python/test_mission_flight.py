@@ -69,6 +69,17 @@ def test_the_square_mission_is_flown_through_a_motor_loss_and_lands_home(vehicle
             d = math.hypot(last[0] - n, last[1] - e)
             # 0.5 m radius + the distance flown between two telemetry samples near rest.
             assert d <= 0.6, f"corner {msg.seq}: reached {d:.2f} m away"
+    # The horizontal reference is reported while the mission flies: POSITION_TARGET_LOCAL_NED
+    # with x, y not masked, close to the vehicle (the reference leads it by the tracking error,
+    # millimetres here; 1 m allows for the two messages being sampled apart at 5 m/s).
+    targets = [t for t in v.since(m, "POSITION_TARGET_LOCAL_NED")
+               if not t.type_mask & mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE]
+    assert len(targets) > 50, len(targets)
+    far = max(abs(t.x) + abs(t.y) for t in targets)
+    assert far > 19.0, f"the targets never left home: {far:.1f} m"
+    pos = v.latest("LOCAL_POSITION_NED")
+    tgt = targets[-1]
+    assert math.hypot(tgt.x - pos.x, tgt.y - pos.y) < 1.0, (tgt, pos)
     # Felt: the observer's estimate of motor 1's loss (30 % of ≈ 4.4 N at hover ≈ −1.3 N),
     # from the DF1 telemetry after the injection.
     df1 = [x.value for x in v.since(f, "NAMED_VALUE_FLOAT") if x.name.rstrip("\x00") == "DF1"]
@@ -101,7 +112,9 @@ def test_mission_start_from_an_item_and_a_bad_item_number(vehicle):
     m = v.mark()
     assert v.command(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 5) == mavlink.MAV_RESULT_ACCEPTED
     v.wait("MISSION_ITEM_REACHED", FLIGHT_S, lambda r: r.seq == 5, since=m)
-    assert [r.seq for r in v.since(m, "MISSION_ITEM_REACHED")] == [5]
+    # Items 2..4 skipped; the return (6) may follow at once (it is reached as it starts).
+    seqs = [r.seq for r in v.since(m, "MISSION_ITEM_REACHED")]
+    assert seqs[0] == 5 and set(seqs) <= {5, 6}, seqs
     p = v.latest("LOCAL_POSITION_NED")
     assert math.hypot(p.x, p.y) < 0.6
 

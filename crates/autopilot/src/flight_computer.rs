@@ -110,6 +110,8 @@ pub struct FlightComputer {
     fc: Option<FlightControl>,
     /// A mission accepted (or cleared) before the first state created `fc`.
     pending_plan: Option<Option<fcs::mission::Plan>>,
+    /// `Request::Mission` / `MissionCurrent` applied (wrapping; in every snapshot).
+    mission_requests_applied: u32,
     /// Select AUTO.MISSION (disarmed) as soon as the mission is loaded, so that arming flies
     /// it (`--mission`).
     mission_on_arm: bool,
@@ -296,6 +298,7 @@ impl FlightComputer {
             fc: None,
             pending_plan: None,
             mission_on_arm: false,
+            mission_requests_applied: 0,
             dobc: None,
             detector: FaultDetector::new(),
             recovery: recovery_switch(scenario),
@@ -608,6 +611,7 @@ impl FlightComputer {
     /// A mission accepted by the GCS side (an upload, or `--mission`), or cleared: AUTO.MISSION
     /// flies it. Its plan is copied once here, off the step.
     fn mission(&mut self, m: &link::gcs::mission::Mission) {
+        self.mission_requests_applied = self.mission_requests_applied.wrapping_add(1);
         let plan = (!m.plan.is_empty()).then(|| m.plan.clone());
         match self.fc.as_mut() {
             Some(fc) => fc.set_plan(plan, self.last_t_s, &self.params),
@@ -624,6 +628,7 @@ impl FlightComputer {
 
     /// A ground station set the current mission item.
     fn mission_current(&mut self, seq: u16) {
+        self.mission_requests_applied = self.mission_requests_applied.wrapping_add(1);
         let Some(fc) = self.fc.as_mut() else { return };
         if let Err(refusal) = fc.set_mission_current(seq, self.last_t_s, &self.params) {
             self.status(Severity::Warning, &refusal.text());
@@ -931,6 +936,7 @@ impl FlightComputer {
             target_euler_rate_rad_s: [r.vel[0], r.vel[1], r.vel[2]],
             target_altitude_m: r.pos[3],
             target_climb_rate_m_s: r.vel[3],
+            target_horizontal: out.horizontal,
             force_cmd_n: [
                 status.force_n[0],
                 status.force_n[1],
@@ -947,6 +953,7 @@ impl FlightComputer {
             motor_fault: flagged,
             recovery,
             mission: out.mission,
+            mission_requests_applied: self.mission_requests_applied,
             sim_rx_dropped: self.sim_watch.counts.0,
             sim_rx_refused: self.sim_watch.counts.1,
         });

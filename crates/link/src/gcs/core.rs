@@ -255,8 +255,10 @@ impl GcsCore {
     /// `current_before`.
     fn forward_mission(&mut self, current_before: u16, out: &mut Vec<Output>) {
         if let Some(m) = self.mission.take_changed() {
+            self.mission.forwarded();
             out.push(Output::Request(Request::Mission(m)));
         } else if self.mission.current() != current_before {
+            self.mission.forwarded();
             out.push(Output::Request(Request::MissionCurrent(
                 self.mission.current(),
             )));
@@ -585,7 +587,10 @@ impl GcsCore {
             out.push(Output::Send(Dest::All, self.heartbeat()));
         }
         // The item flown (or its progress) moved: MISSION_CURRENT at once, as PX4 does.
-        if self.mission.follow_flight(&s.mission) {
+        if self
+            .mission
+            .follow_flight(&s.mission, s.mission_requests_applied)
+        {
             self.mission.second(out);
         }
         let home = self.config.home;
@@ -623,11 +628,13 @@ impl GcsCore {
     /// The control loop's request channel was full: a command is answered
     /// `MAV_RESULT_TEMPORARILY_REJECTED` (the sender retries); other requests are dropped.
     pub fn request_dropped(&mut self, r: &Request, out: &mut Vec<Output>) {
-        if let Request::Command { ticket, .. } = r {
-            out.push(Self::ack(
+        match r {
+            Request::Command { ticket, .. } => out.push(Self::ack(
                 *ticket,
                 MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
-            ));
+            )),
+            Request::Mission(_) | Request::MissionCurrent(_) => self.mission.forward_lost(),
+            _ => {}
         }
     }
 

@@ -331,31 +331,46 @@ pub fn telemetry(
                 hdg: (hdg_cdeg.round() as u32 % 36_000) as u16,
             }))
         }
-        Stream::PositionTargetLocalNed => push(MavMessage::POSITION_TARGET_LOCAL_NED(
-            POSITION_TARGET_LOCAL_NED_DATA {
-                time_boot_ms: t_ms,
-                x: 0.0,
-                y: 0.0,
-                z: f(-s.target_altitude_m),
-                vx: 0.0,
-                vy: 0.0,
-                vz: f(-s.target_climb_rate_m_s),
-                afx: 0.0,
-                afy: 0.0,
-                afz: 0.0,
-                yaw: f(s.target_euler_rad[2]),
-                yaw_rate: f(s.target_euler_rate_rad_s[2]),
-                // The controller follows h and ψ only: x, y and accelerations are not targets.
-                type_mask: PositionTargetTypemask::POSITION_TARGET_TYPEMASK_X_IGNORE
-                    | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Y_IGNORE
-                    | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE
-                    | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE
-                    | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AX_IGNORE
-                    | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AY_IGNORE
-                    | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AZ_IGNORE,
-                coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
-            },
-        )),
+        Stream::PositionTargetLocalNed => {
+            // h and ψ are always targets; x, y (with their rates and accelerations) only while
+            // the position loop flies (a position-holding mode, a mission): else ignored.
+            let horizontal_ignored = PositionTargetTypemask::POSITION_TARGET_TYPEMASK_X_IGNORE
+                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Y_IGNORE
+                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE
+                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE
+                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AX_IGNORE
+                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AY_IGNORE;
+            let (x, y, vx, vy, ax, ay, mask) = match &s.target_horizontal {
+                Some(h) => (
+                    f(h.pos_ne_m[0]),
+                    f(h.pos_ne_m[1]),
+                    f(h.vel_ne_m_s[0]),
+                    f(h.vel_ne_m_s[1]),
+                    f(h.acc_ne_m_s2[0]),
+                    f(h.acc_ne_m_s2[1]),
+                    PositionTargetTypemask::empty(),
+                ),
+                None => (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, horizontal_ignored),
+            };
+            push(MavMessage::POSITION_TARGET_LOCAL_NED(
+                POSITION_TARGET_LOCAL_NED_DATA {
+                    time_boot_ms: t_ms,
+                    x,
+                    y,
+                    z: f(-s.target_altitude_m),
+                    vx,
+                    vy,
+                    vz: f(-s.target_climb_rate_m_s),
+                    afx: ax,
+                    afy: ay,
+                    afz: 0.0,
+                    yaw: f(s.target_euler_rad[2]),
+                    yaw_rate: f(s.target_euler_rate_rad_s[2]),
+                    type_mask: mask | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AZ_IGNORE,
+                    coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+                },
+            ))
+        }
         Stream::SysStatus => push(MavMessage::SYS_STATUS(SYS_STATUS_DATA {
             onboard_control_sensors_present: sensors_present(),
             onboard_control_sensors_enabled: sensors_present(),

@@ -100,6 +100,8 @@ pub struct MissionProtocol {
     changed: bool,
     /// Where the flight of the mission is (from the control loop's snapshots).
     progress: Option<MissionProgress>,
+    /// Mission and current-item requests handed to the control loop (wrapping).
+    forwarded: u32,
 }
 
 /// The legacy-frame → int-frame equivalent for the stored item (download sends INT frames).
@@ -191,6 +193,16 @@ impl MissionProtocol {
         std::mem::take(&mut self.changed).then(|| self.mission.clone())
     }
 
+    /// A mission or current-item request was handed to the control loop.
+    pub fn forwarded(&mut self) {
+        self.forwarded = self.forwarded.wrapping_add(1);
+    }
+
+    /// A request counted by [`MissionProtocol::forwarded`] was dropped (queue full).
+    pub fn forward_lost(&mut self) {
+        self.forwarded = self.forwarded.wrapping_sub(1);
+    }
+
     /// The control loop reports the item it flies now (`MISSION_CURRENT` follows it).
     pub fn set_current_from_flight(&mut self, seq: u16) {
         self.current = seq;
@@ -199,8 +211,13 @@ impl MissionProtocol {
     /// Follows the control loop's mission status (a snapshot's): true when the current item
     /// or the progress changed (send `MISSION_CURRENT` now). A status for another mission
     /// (the loop has not taken a new upload yet: other item count) is ignored.
-    pub fn follow_flight(&mut self, status: &MissionStatus) -> bool {
-        if usize::from(status.total) != self.mission.items.len() || self.changed {
+    /// `applied`: the mission and current-item requests the loop had applied when it made the
+    /// status; a status older than the last request is ignored (it would undo a set-current).
+    pub fn follow_flight(&mut self, status: &MissionStatus, applied: u32) -> bool {
+        if usize::from(status.total) != self.mission.items.len()
+            || self.changed
+            || applied != self.forwarded
+        {
             return false;
         }
         let progress = (status.total > 0).then_some(status.progress);

@@ -318,6 +318,9 @@ pub struct Snapshot {
     pub target_altitude_m: f64,
     /// Reference climb rate ḣd [m/s].
     pub target_climb_rate_m_s: f64,
+    /// The horizontal reference the position loop follows (north, east [m], their rates
+    /// [m/s], accelerations [m/s²]), when it flies; `None` (attitude references only).
+    pub target_horizontal: Option<fcs::position::HorizontalReference>,
     /// Commanded (limited) force per motor [N].
     pub force_cmd_n: [f64; 4],
     /// Largest force of one motor [N] (normalises ATTITUDE_TARGET.thrust).
@@ -331,6 +334,9 @@ pub struct Snapshot {
     /// The uploaded mission's progress (`MISSION_CURRENT`; its `reached` is not used here:
     /// reached items come as [`Event::MissionItemReached`]).
     pub mission: fcs::modes::MissionStatus,
+    /// `Request::Mission` and `Request::MissionCurrent` the loop has applied (wrapping): the
+    /// GCS side follows [`Snapshot::mission`] only once the loop has seen its last one.
+    pub mission_requests_applied: u32,
     /// What the sim link dropped at framing and refused by validation so far (reliability:
     /// sent to the ground as `NAMED_VALUE_INT` `SIM_DROP` / `SIM_INVAL` when they move).
     pub sim_rx_dropped: u64,
@@ -363,6 +369,8 @@ impl Default for Snapshot {
             motor_fault: [false; 4],
             recovery: RecoveryState::Unavailable,
             mission: fcs::modes::MissionStatus::NONE,
+            mission_requests_applied: 0,
+            target_horizontal: None,
             sim_rx_dropped: 0,
             sim_rx_refused: 0,
         }
