@@ -578,13 +578,6 @@ pub fn load_mission(
     let limit = params.f64(fcs::params::Param::GF_MAX_HOR_DIST);
     let m = scenario::mission_file::load(path, &link::gcs::mission::home_of(home), limit)
         .context("refused mission file")?;
-    let max = usize::from(link::gcs::mission::MAX_ITEMS);
-    anyhow::ensure!(
-        m.items.len() <= max,
-        "refused mission file: {}: {} items, at most {max}",
-        path.display(),
-        m.items.len()
-    );
     eprintln!(
         "autopilot: mission {}: {} items, stored as uploaded",
         path.display(),

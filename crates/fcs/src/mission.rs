@@ -40,6 +40,9 @@ pub const FRAME_GLOBAL_RELATIVE_ALT_INT: u8 = 6;
 /// local frame is flat earth around home (the GLOBAL_POSITION_INT conversion), whose error
 /// grows with distance; 100 km is also the parameter's upper end.
 pub const FLAT_EARTH_RANGE_M: f64 = 100_000.0;
+/// Most items a mission may hold (a larger upload gets `MAV_MISSION_NO_SPACE`, a larger file
+/// is refused).
+pub const MAX_ITEMS: u16 = 1000;
 /// Acceptance radius of a waypoint that gives none (param2 = 0) [m].
 pub const DEFAULT_ACCEPTANCE_RADIUS_M: f64 = 1.0;
 /// Largest speed `DO_CHANGE_SPEED` may ask for [m/s].

@@ -161,6 +161,12 @@ pub fn parse_as(
     if items.is_empty() {
         return Err(MissionFileError::new(Place::File, "no mission items"));
     }
+    if items.len() > usize::from(fcs::mission::MAX_ITEMS) {
+        return Err(MissionFileError::new(
+            Place::File,
+            format!("{} items, at most {}", items.len(), fcs::mission::MAX_ITEMS),
+        ));
+    }
     let plan = mission::plan(&items, home, max_hor_dist_m).map_err(|e| {
         let place = places
             .get(usize::from(e.seq))
@@ -681,6 +687,22 @@ mod tests {
 
     fn wpl(rows: &[&str]) -> String {
         format!("QGC WPL 110\n{HOME_ROW}\n{}\n", rows.join("\n"))
+    }
+
+    #[test]
+    fn a_file_of_more_items_than_a_mission_holds_is_refused() {
+        let row = |i: usize| format!("{i}\t0\t3\t16\t0\t0.5\t0\tnan\t47.3979217\t8.545594\t5\t1");
+        let rows: Vec<String> = (1..=usize::from(fcs::mission::MAX_ITEMS))
+            .map(row)
+            .collect();
+        let refs: Vec<&str> = rows.iter().map(String::as_str).collect();
+        assert!(parse(&wpl(&refs), &HOME, 0.0).is_ok());
+        let one_more = row(refs.len() + 1);
+        let mut refs = refs;
+        refs.push(&one_more);
+        let e = parse(&wpl(&refs), &HOME, 0.0).unwrap_err();
+        assert_eq!(e.place, Place::File);
+        assert!(e.to_string().contains("1001 items, at most 1000"), "{e}");
     }
 
     #[test]

@@ -126,13 +126,6 @@ fn check_mission(path: &Path, scenario: &Scenario, params_path: &Path) -> anyhow
     let limit = params.f64(fcs::params::Param::GF_MAX_HOR_DIST);
     let home = link::gcs::mission::home_of(&link::GeoOrigin::PX4_SITL_HOME);
     let m = scenario::mission_file::load(path, &home, limit).context("refused mission file")?;
-    let max = usize::from(link::gcs::mission::MAX_ITEMS);
-    anyhow::ensure!(
-        m.items.len() <= max,
-        "refused mission file: {}: {} items, at most {max}",
-        path.display(),
-        m.items.len()
-    );
     Ok(m.items.len())
 }
 

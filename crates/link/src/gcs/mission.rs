@@ -43,7 +43,7 @@ pub const RETRY_TIMEOUT: Duration = Duration::from_millis(250);
 /// `MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT`).
 pub const PROTOCOL_TIMEOUT: Duration = Duration::from_secs(5);
 /// Most items a mission may hold (larger uploads get `MAV_MISSION_NO_SPACE`).
-pub const MAX_ITEMS: u16 = 1000;
+pub const MAX_ITEMS: u16 = mission::MAX_ITEMS;
 
 /// Who a transfer is with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
