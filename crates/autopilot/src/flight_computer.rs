@@ -827,7 +827,25 @@ impl FlightComputer {
             status,
             controls,
             armed: out.armed,
-            position: position.filter(|_| out.mode == FlightMode::Mission && out.armed),
+            position: position
+                .filter(|_| out.mode == FlightMode::Mission && out.armed)
+                .or_else(|| {
+                    // An uploaded mission or a position-holding mode: `fcs`'s own loop.
+                    let reference = out.horizontal.filter(|_| out.armed)?;
+                    let plan = out.mode == FlightMode::Mission && out.mission.total > 0;
+                    Some(scenario::PositionSample {
+                        t_s,
+                        pos_ne_m: [state.position_ned_m.x, state.position_ned_m.y],
+                        vel_ne_m_s: [state.velocity_ned_m_s.x, state.velocity_ned_m_s.y],
+                        reference,
+                        target: plan.then_some(usize::from(out.mission.current)),
+                        reached: out.mission.reached.map(usize::from),
+                        complete: plan
+                            && out.mission.progress == fcs::modes::MissionProgress::Complete,
+                        cross_track_m: None,
+                        tilt_limited: false,
+                    })
+                }),
         }
     }
 
