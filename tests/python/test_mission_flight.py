@@ -138,3 +138,12 @@ def test_a_plan_file_given_to_sil_up_is_flown_on_arming(start_sim, tmp_path):
         assert [r.seq for r in v.since(m, "MISSION_ITEM_REACHED")] == list(range(cur.total))
         p = v.latest("LOCAL_POSITION_NED")
         assert math.hypot(p.x, p.y) < 0.5, f"landed at ({p.x:.2f}, {p.y:.2f}) m"
+    assert sim.stop() == 0, sim.log()
+    # The flight ULog has the mission: dobc_position rows with the item flown and each reached.
+    from pyulog import ULog
+    pos = next(d for d in ULog(str(sim.log_dir / "flight.ulg"), ["dobc_position"]).data_list).data
+    # (The last item, the land, is reached at touchdown, where the position loop stops: it has
+    # no row.)
+    reached = sorted({int(r) for r in pos["waypoint_reached"] if r >= 0})
+    assert reached == list(range(cur.total - 1)), reached
+    assert max(abs(pos["pos_ne_ref[0]"]).max(), abs(pos["pos_ne_ref[1]"]).max()) > 19.0
