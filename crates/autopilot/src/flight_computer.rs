@@ -563,7 +563,17 @@ impl FlightComputer {
         };
         match fc.setpoint(&s, self.last_t_s, &self.params) {
             Ok(_) => {
-                self.last_setpoint[setpoint_kind(&s)] = Some((s, Instant::now(), self.last_t_s));
+                let kind = setpoint_kind(&s);
+                self.last_setpoint[kind] = Some((s, Instant::now(), self.last_t_s));
+                // Attitude and horizontal setpoints both set φd, θd: the newer one rules, and
+                // re-applying the older (keep_offboard_stream_alive) would switch the position
+                // loop on and off every step (a MAVSDK switch from set_position_ned to
+                // set_attitude rolled the vehicle over).
+                match kind {
+                    0 => self.last_setpoint[2] = None,
+                    2 => self.last_setpoint[0] = None,
+                    _ => {}
+                }
             }
             Err(e) => self.status(
                 Severity::Warning,
