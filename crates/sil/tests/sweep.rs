@@ -149,6 +149,53 @@ fn a_sample_is_a_pure_function_of_the_campaign_and_its_index() {
     }
 }
 
+#[test]
+fn an_integer_draw_gives_each_sample_its_own_noise_seed_written_as_an_integer() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = campaign_text(200, 3)
+        .replace("choice = [1, 2, 3, 4]", "integer = [1, 4]")
+        .replacen(
+            "[[criteria]]",
+            "[[vary]]\nkey = \"noise.seed\"\ninteger = [0, 4294967295]\n\n[[criteria]]",
+            1,
+        );
+    let p = write_campaign(dir.path(), "c.toml", &text);
+    let c = Campaign::load(&p).unwrap();
+    let mut seeds = std::collections::BTreeSet::new();
+    let mut motors = std::collections::BTreeSet::new();
+    for i in 0..200 {
+        let t = c.sample(i).unwrap().table;
+        // Written as TOML integers (a seed or a motor number as a float would be refused).
+        let seed = t["noise"]["seed"].as_integer().expect("an integer seed");
+        assert!((0..=4_294_967_295).contains(&seed));
+        seeds.insert(seed);
+        let m = t["fault"][0]["motor"]
+            .as_integer()
+            .expect("an integer motor");
+        motors.insert(m);
+    }
+    // 200 draws from 2^32 values: a repeat has probability ~5e-6.
+    assert_eq!(seeds.len(), 200, "every sample its own seed");
+    // Both ends of [1, 4] are drawn (each misses 200 draws with probability (3/4)^200).
+    assert_eq!(motors, (1..=4).collect());
+    // Malformed integer ranges and a scale on an integer are refused with the key.
+    let base = campaign_text(4, 1).replacen(
+        "[[criteria]]",
+        "[[vary]]\nkey = \"noise.seed\"\ninteger = [5, 2]\n\n[[criteria]]",
+        1,
+    );
+    let e = refusal(&base);
+    assert!(
+        e.contains("vary[7].integer") && e.contains("lo ≤ hi"),
+        "{e}"
+    );
+    let e = refusal(&base.replace("integer = [5, 2]", "integer = [0, 9]\nscale = 2.0"));
+    assert!(e.contains("vary[7].scale") && e.contains("as drawn"), "{e}");
+    // The seed's own range is the scenario's: a negative seed is refused at load.
+    let e = refusal(&base.replace("integer = [5, 2]", "integer = [-3, 9]"));
+    assert!(e.contains("noise.seed"), "{e}");
+}
+
 /// Reads the metrics of `law` from a `sil batch` metrics.json, parsed to the bit
 /// (serde_json's float_roundtrip is on for the tests).
 fn batch_metrics(path: &Path, law: &str) -> Vec<f64> {

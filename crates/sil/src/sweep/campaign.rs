@@ -88,6 +88,7 @@ struct RawVary {
     log_uniform: Option<[f64; 2]>,
     normal: Option<RawNormal>,
     choice: Option<Vec<Value>>,
+    integer: Option<[i64; 2]>,
     scale: Option<f64>,
     when: Option<Table>,
 }
@@ -128,6 +129,8 @@ pub enum Dist {
     },
     /// One of these values, equally likely.
     Choice(Vec<Value>),
+    /// An integer on [lo, hi], each equally likely (a noise seed per sample, a motor number).
+    Integer(i64, i64),
 }
 
 /// A drawn value, as the table records it.
@@ -197,6 +200,7 @@ impl Vary {
                 }
             },
             Dist::Choice(values) => values[rng.random_range(0..values.len())].clone(),
+            Dist::Integer(lo, hi) => Value::Integer(rng.random_range(*lo..=*hi)),
         }
     }
 
@@ -208,6 +212,7 @@ impl Vary {
             }
             Dist::Normal { min, max, .. } => vec![Value::Float(*min), Value::Float(*max)],
             Dist::Choice(v) => v.clone(),
+            Dist::Integer(lo, hi) => vec![Value::Integer(*lo), Value::Integer(*hi)],
         }
     }
 
@@ -218,6 +223,7 @@ impl Vary {
             Dist::LogUniform(lo, hi) => Value::Float((lo * hi).sqrt()),
             Dist::Normal { mean, .. } => Value::Float(*mean),
             Dist::Choice(v) => v[0].clone(),
+            Dist::Integer(lo, hi) => Value::Integer(lo + (hi - lo) / 2),
         }
     }
 
@@ -628,11 +634,13 @@ fn check_vary(
         v.log_uniform.is_some(),
         v.normal.is_some(),
         v.choice.is_some(),
+        v.integer.is_some(),
     ];
     if given.iter().filter(|g| **g).count() != 1 {
         return Err(key_err(
             here,
-            "give exactly one distribution: `uniform`, `log_uniform`, `normal` or `choice`".into(),
+            "give exactly one distribution: `uniform`, `log_uniform`, `normal`, `choice` or `integer`"
+                .into(),
         ));
     }
     let dist = if let Some([lo, hi]) = v.uniform {
@@ -672,6 +680,24 @@ fn check_vary(
             min,
             max,
         }
+    } else if let Some([lo, hi]) = v.integer {
+        // The table records draws as f64: beyond 2^53 two integers would share a number.
+        const EXACT: i64 = 1 << 53;
+        if lo > hi || lo < -EXACT || hi > EXACT {
+            return Err(key_err(
+                &format!("{here}.integer"),
+                format!(
+                    "out of range: expected [lo, hi] with lo ≤ hi, both within ±2^53, got [{lo}, {hi}]"
+                ),
+            ));
+        }
+        if v.scale.is_some() {
+            return Err(key_err(
+                &format!("{here}.scale"),
+                "an `integer` draw is written as drawn: use `uniform` for a scaled number".into(),
+            ));
+        }
+        Dist::Integer(lo, hi)
     } else {
         let values = v.choice.unwrap_or_default();
         if values.is_empty() {
