@@ -220,6 +220,13 @@ pub fn cpu_time_s() -> f64 {
     t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
 }
 
+/// CPU time the calling thread has used [s] (`CLOCK_THREAD_CPUTIME_ID`): what a loop itself
+/// costs, without the time it waits or other threads run (a benchmark of the control path).
+pub fn thread_cpu_time_s() -> f64 {
+    let t = rustix::time::clock_gettime(rustix::time::ClockId::ThreadCPUTime);
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
