@@ -11,10 +11,10 @@ use std::time::{Duration, Instant};
 #[command(
     name = "netem",
     version,
-    about = "Loopback UDP impairment proxy: seeded drop, duplicate, reorder, delay and jitter per direction",
-    long_about = "Loopback UDP impairment proxy: seeded drop, duplicate, reorder, delay and jitter per direction.\n\n\
+    about = "Loopback UDP impairment proxy: seeded drop, duplicate, reorder, delay, jitter and late delivery per direction",
+    long_about = "Loopback UDP impairment proxy: seeded drop, duplicate, reorder, delay, jitter and late delivery per direction.\n\n\
         Listens on --listen, forwards every datagram to --target, and what the target sends back to the \
-        latest client (as a MAVLink udpin end would). The --drop/--dup/--reorder/--delay-ms/--jitter-ms \
+        latest client (as a MAVLink udpin end would). The --drop/--dup/--reorder/--delay-ms/--jitter-ms/--late/--late-by-ms \
         options set both directions; --up-* (client to target) and --down-* (target to client) override \
         one direction. Decisions are a pure function of --seed and the datagram's index in its direction.\n\n\
         Prints `netem: listening on ADDR` on stdout once bound, and the counters of both directions on \
@@ -42,6 +42,13 @@ struct Args {
     /// Extra delay uniform in [0, J], both directions [ms].
     #[arg(long, default_value_t = 0.0, value_name = "J")]
     jitter_ms: f64,
+    /// Probability of a late datagram (delivered --late-by-ms after its delay, so later
+    /// traffic overtakes it), both directions.
+    #[arg(long, default_value_t = 0.0, value_name = "P")]
+    late: f64,
+    /// How late a late datagram is, both directions [ms].
+    #[arg(long, default_value_t = 0.0, value_name = "MS")]
+    late_by_ms: f64,
     /// Client → target drop probability.
     #[arg(long, value_name = "P")]
     up_drop: Option<f64>,
@@ -57,6 +64,12 @@ struct Args {
     /// Client → target jitter [ms].
     #[arg(long, value_name = "J")]
     up_jitter_ms: Option<f64>,
+    /// Client → target late probability.
+    #[arg(long, value_name = "P")]
+    up_late: Option<f64>,
+    /// Client → target lateness [ms].
+    #[arg(long, value_name = "MS")]
+    up_late_by_ms: Option<f64>,
     /// Target → client drop probability.
     #[arg(long, value_name = "P")]
     down_drop: Option<f64>,
@@ -72,6 +85,12 @@ struct Args {
     /// Target → client jitter [ms].
     #[arg(long, value_name = "J")]
     down_jitter_ms: Option<f64>,
+    /// Target → client late probability.
+    #[arg(long, value_name = "P")]
+    down_late: Option<f64>,
+    /// Target → client lateness [ms].
+    #[arg(long, value_name = "MS")]
+    down_late_by_ms: Option<f64>,
     /// Seed of the decision streams.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -91,19 +110,20 @@ fn ms(name: &str, v: f64) -> anyhow::Result<Duration> {
     Ok(Duration::from_secs_f64(v / 1000.0))
 }
 
-fn impairment(base: &Args, prefix: &str, o: [Option<f64>; 5]) -> anyhow::Result<Impairment> {
+fn impairment(base: &Args, prefix: &str, o: [Option<f64>; 7]) -> anyhow::Result<Impairment> {
+    // A delay names the option it came from: the direction's own, or the one for both.
+    let delay = |k: usize, name: &str, both: f64| match o[k] {
+        Some(v) => ms(&format!("{prefix}{name}"), v),
+        None => ms(name, both),
+    };
     Ok(Impairment {
         drop: o[0].unwrap_or(base.drop),
         duplicate: o[1].unwrap_or(base.dup),
         reorder: o[2].unwrap_or(base.reorder),
-        delay: ms(&format!("{prefix}delay-ms"), o[3].unwrap_or(base.delay_ms))?,
-        jitter: ms(
-            &format!("{prefix}jitter-ms"),
-            o[4].unwrap_or(base.jitter_ms),
-        )?,
-        // Late delivery is for the library's callers (tests); the command line has none.
-        late: 0.0,
-        late_by: Duration::ZERO,
+        delay: delay(3, "delay-ms", base.delay_ms)?,
+        jitter: delay(4, "jitter-ms", base.jitter_ms)?,
+        late: o[5].unwrap_or(base.late),
+        late_by: delay(6, "late-by-ms", base.late_by_ms)?,
     })
 }
 
@@ -122,6 +142,8 @@ fn run(args: Args) -> anyhow::Result<()> {
             args.up_reorder,
             args.up_delay_ms,
             args.up_jitter_ms,
+            args.up_late,
+            args.up_late_by_ms,
         ],
     )?;
     let down = impairment(
@@ -133,6 +155,8 @@ fn run(args: Args) -> anyhow::Result<()> {
             args.down_reorder,
             args.down_delay_ms,
             args.down_jitter_ms,
+            args.down_late,
+            args.down_late_by_ms,
         ],
     )?;
     let config = Config {
