@@ -4,7 +4,15 @@
 use crate::Vec4;
 use crate::allocation::AllocationStage;
 use crate::model::{Model, State};
-use crate::observer::{FaultObserver, MAX_A_DT, Terms};
+use crate::observer::{FaultObserver, Terms};
+
+/// Largest `gain · dt` accepted for every entry of K1, K2 and A, the one bound every path
+/// checks (scenario files, `PARAM_SET`, [`Dobc::set_gains`]). The observer's forward Euler step
+/// is stable for `a dt < 2` and free of sign-alternating error for `a dt ≤ 1`, but with a gain's
+/// `dt` above 0.5 its time constant is under two samples and the continuous-time design (the
+/// paper's, with its closed forms) no longer describes the sampled loop; the same holds for the
+/// backstepping poles set by K1 and K2. At 1 kHz: gains up to 500 /s.
+pub const MAX_GAIN_DT: f64 = 0.5;
 
 /// Controller and observer gains: the diagonals of K1, K2 (eqs. 25–26) and A (eq. 11).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,13 +44,15 @@ impl Gains {
             .all(|g| g.is_finite() && *g > 0.0)
     }
 
-    /// [`Gains::is_valid`] and, for a loop period `dt_s`, every `aᵢ dt ≤` [`MAX_A_DT`] so the
-    /// discrete observer is stable and non-oscillating.
+    /// [`Gains::is_valid`] and, for a loop period `dt_s`, every entry of K1, K2 and A times
+    /// `dt_s` at most [`MAX_GAIN_DT`].
     pub fn is_valid_for(&self, dt_s: f64) -> bool {
         self.is_valid()
             && dt_s.is_finite()
             && dt_s > 0.0
-            && self.a.iter().all(|a| a * dt_s <= MAX_A_DT)
+            && [&self.k1, &self.k2, &self.a]
+                .iter()
+                .all(|g| g.iter().all(|g| g * dt_s <= MAX_GAIN_DT))
     }
 }
 

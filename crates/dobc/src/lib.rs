@@ -33,9 +33,11 @@ pub mod trig;
 mod vehicle;
 
 pub use allocation::{Allocation, AllocationResult, AllocationStage};
-pub use control::{Dobc, Gains, Law, LawOutput, Reference, StepStatus, control_law, saturate};
+pub use control::{
+    Dobc, Gains, Law, LawOutput, MAX_GAIN_DT, Reference, StepStatus, control_law, saturate,
+};
 pub use model::{MIN_TILT_COSINE, Model, State};
-pub use observer::{FaultObserver, MAX_A_DT};
+pub use observer::FaultObserver;
 pub use vehicle::{Rotor, Spin, Vehicle, VehicleError};
 
 /// Four-vector in the paper's ordering: (φ, θ, ψ, h) for states, motors 1..4 for forces.

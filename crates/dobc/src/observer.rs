@@ -3,11 +3,6 @@
 use crate::Vec4;
 use crate::model::{MIN_TILT_COSINE, Model, State};
 
-/// Largest `aᵢ · dt` accepted for the observer: forward Euler (see [`FaultObserver::advance`])
-/// is stable for `a dt < 2` and free of sign-alternating error for `a dt ≤ 1`; at 1 kHz this
-/// allows observer bandwidths up to 1000 /s.
-pub const MAX_A_DT: f64 = 1.0;
-
 /// Observer state ẑ (eq. 10: z = ΔF − P(ξ1, ξ2)).
 ///
 /// The estimate of the force lost by each motor is ΔF̂ = ẑ + P(ξ1, ξ2) — eq. (13) as the proof
@@ -84,7 +79,8 @@ impl FaultObserver {
     /// where ΔF̄ is the mean of ΔF over the step and `q_k` the quadrature error of the ξ-only
     /// terms (O(dt²), ~1e-7 N per step on the paper scenario). Any other weighting of the step
     /// (e.g. `(1 − e^{−A dt})/A` in place of `dt`) leaves a bias proportional to the hover force
-    /// (≈ A dt / 2 · F ≈ 25 mN in the paper scenario). Requires `aᵢ dt ≤` [`MAX_A_DT`].
+    /// (≈ A dt / 2 · F ≈ 25 mN in the paper scenario). Forward Euler is stable for `a dt < 2` and free of sign-alternating error for `a dt ≤ 1`;
+    /// the gains accepted ([`crate::Gains::is_valid_for`]) stay within [`crate::MAX_GAIN_DT`].
     pub fn advance(&mut self, model: &Model, a: &Vec4, dt_s: f64, state: &State, force_n: &Vec4) {
         self.z_hat += self.z_dot(model, a, state, force_n) * dt_s;
     }

@@ -489,12 +489,12 @@ fn changing_observer_gain_keeps_the_estimate_continuous() {
 }
 
 #[test]
-fn observer_gain_up_to_one_over_dt_converges_and_beyond_is_refused() {
-    // a dt = 1 is the deadbeat limit of forward Euler: the estimate settles in a few steps.
+fn gains_up_to_the_bound_converge_and_beyond_are_refused() {
+    // a dt = 0.5 (dobc::MAX_GAIN_DT): the estimate error halves every step.
     let df = Vec4::new(0.0, -1.0, 0.0, 0.0);
     let model = Model::paper();
     let g = Gains {
-        a: Vec4::repeat(1000.0),
+        a: Vec4::repeat(500.0),
         ..Gains::paper()
     };
     assert!(g.is_valid_for(1e-3));
@@ -512,15 +512,26 @@ fn observer_gain_up_to_one_over_dt_converges_and_beyond_is_refused() {
         ctl.last().df_hat
     );
     assert!((s.xi1 - s0.xi1).amax() < 1e-3);
-    // a dt > 1 would oscillate (and diverge past 2): refused, old gains kept.
-    let too_fast = Gains {
-        a: Vec4::repeat(1500.0),
-        ..Gains::paper()
-    };
-    assert!(!too_fast.is_valid_for(1e-3));
-    assert!(!ctl.set_gains(too_fast, &s));
-    assert_eq!(ctl.gains(), &g);
-    assert!(!ctl.set_dt(2e-3), "doubling dt would make a dt = 2");
+    // Beyond 0.5 on any gain, observer or law: refused, old gains kept.
+    for too_fast in [
+        Gains {
+            a: Vec4::new(500.0, 500.0, 500.0, 501.0),
+            ..Gains::paper()
+        },
+        Gains {
+            k1: Vec4::new(2.0, 501.0, 0.1, 2.0),
+            ..Gains::paper()
+        },
+        Gains {
+            k2: Vec4::new(2.0, 2.0, 0.1, 501.0),
+            ..Gains::paper()
+        },
+    ] {
+        assert!(!too_fast.is_valid_for(1e-3), "{too_fast:?}");
+        assert!(!ctl.set_gains(too_fast, &s));
+        assert_eq!(ctl.gains(), &g);
+    }
+    assert!(!ctl.set_dt(2e-3), "doubling dt would make a dt = 1");
 }
 
 #[test]

@@ -132,7 +132,7 @@ params! {
     DOBC_EN: "", 0.0, 1.0, 1.0, Enum(OFF_ON), true,
         "Control law: 1 the composite DOBC law (eq. 25), 0 plain backstepping (eq. 25 without −ΔF̂); the observer runs in both.";
     DOBC_A1: "1/s", 0.1, 500.0, 10.0, Float, true,
-        "Observer gain a₁ (diagonal of A, eq. 11) for motor 1: the estimate of ΔF₁ follows with time constant 1/a₁. Must satisfy a·dt ≤ 1 at the loop period.";
+        "Observer gain a₁ (diagonal of A, eq. 11) for motor 1: the estimate of ΔF₁ follows with time constant 1/a₁. Must satisfy a·dt ≤ 0.5 at the loop period (as every gain: 500 /s at 1 kHz).";
     DOBC_A2: "1/s", 0.1, 500.0, 10.0, Float, true, "Observer gain a₂ (diagonal of A, eq. 11) for motor 2.";
     DOBC_A3: "1/s", 0.1, 500.0, 10.0, Float, true, "Observer gain a₃ (diagonal of A, eq. 11) for motor 3.";
     DOBC_A4: "1/s", 0.1, 500.0, 10.0, Float, true, "Observer gain a₄ (diagonal of A, eq. 11) for motor 4.";

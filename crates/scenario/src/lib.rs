@@ -60,11 +60,9 @@ pub const MAX_TILT_RAD: f64 = std::f64::consts::FRAC_PI_3;
 /// Loop rates accepted by `controller.rate_hz` [Hz].
 pub const RATE_HZ_RANGE: (f64, f64) = (10.0, 10_000.0);
 
-/// Largest `gain · dt` accepted for every entry of K1, K2 and A. The observer's exponential
-/// Euler step (`dobc::Discretisation`) is stable for any `A dt`, but with `a dt` above 0.5 the
-/// estimate's time constant is under two samples and the zero-order-hold design no longer
-/// describes the loop; the same holds for the backstepping poles set by K1, K2.
-pub const MAX_GAIN_DT: f64 = 0.5;
+/// Largest `gain · dt` accepted for every entry of K1, K2 and A: the controller's own bound
+/// ([`dobc::MAX_GAIN_DT`], why it is 0.5 is said there), checked here to name the key.
+pub use dobc::MAX_GAIN_DT;
 
 /// Every valid `criteria.metric`: dotted paths into one RUN object of `metrics.json`
 /// (the `sil` report), arrays expanded as `.0` … `.3` (motors 1..4). Wall-clock figures

@@ -957,8 +957,8 @@ impl GcsCore {
         candidate.check().map_err(|e| e.to_string())?;
         if !candidate.gains().is_valid_for(self.config.control_dt_s) {
             return Err(format!(
-                "observer gain × loop period must be ≤ {} (dt = {} s)",
-                dobc::MAX_A_DT,
+                "every gain × loop period must be ≤ {} (dt = {} s)",
+                dobc::MAX_GAIN_DT,
                 self.config.control_dt_s
             ));
         }

@@ -627,8 +627,8 @@ fn param_set_applies_persists_and_tells_everyone_and_refusals_send_the_old_value
     assert_eq!(c.params().get("DOBC_A2"), Some(25.0));
 
     // Refusals: out of range, not finite, not an option, inconsistent with another
-    // parameter, and an observer gain the 1 kHz loop cannot run (a·dt > 1 at dt = 1 ms means
-    // a > 1000, above the declared max; use a slower loop below).
+    // parameter, and a gain the loop cannot run (gain·dt > 0.5 at dt = 1 ms means a gain
+    // above 500, the declared max; a slower loop below).
     for (name, v) in [
         ("DOBC_A2", 1e6),
         ("DOBC_A2", f32::NAN),
@@ -652,14 +652,25 @@ fn param_set_applies_persists_and_tells_everyone_and_refusals_send_the_old_value
     let mut slow = GcsCore::new(
         CoreConfig {
             home: GeoOrigin::PX4_SITL_HOME,
-            control_dt_s: 0.01,
+            control_dt_s: 0.02,
         },
         ParamStore::new(),
         1,
     );
-    let (d, out) = run(&mut slow, param_set("DOBC_A1", 150.0));
-    assert_eq!(d, Disposition::Refused, "a·dt = 1.5 > 1");
-    assert_eq!(param_values(&out)[0].1, 10.0);
+    // One bound, dobc::MAX_GAIN_DT = 0.5, for the observer and the law's gains alike.
+    for (name, v) in [("DOBC_A1", 30.0), ("CTL_K1_R", 30.0), ("CTL_K2_H", 30.0)] {
+        let (d, out) = run(&mut slow, param_set(name, v));
+        assert_eq!(d, Disposition::Refused, "{name}·dt = {} > 0.5", v * 0.02);
+        assert!(
+            texts(&out)[0].contains("every gain × loop period must be ≤ 0.5"),
+            "{:?}",
+            texts(&out)
+        );
+    }
+    assert_eq!(slow.params().get("DOBC_A1"), Some(10.0));
+    let (d, _) = run(&mut slow, param_set("DOBC_A1", 20.0));
+    assert_ne!(d, Disposition::Refused, "a·dt = 0.4 is within the bound");
+    assert_eq!(slow.params().get("DOBC_A1"), Some(20.0));
 }
 
 fn attitude(q: [f32; 4], mask: AttitudeTargetTypemask) -> MavMessage {
