@@ -39,39 +39,36 @@ fn bench(c: &mut Criterion) {
     );
 }
 
-/// As [`bench_into`], timed by the calling thread's CPU clock instead of the wall clock.
-fn bench_thread_cpu<W: std::io::Write>(c: &mut Criterion, name: &str, out: W) {
+/// One logged control step after another into `out`, as the autopilot logs them.
+fn stepper<W: std::io::Write>(out: W) -> impl FnMut() {
     let mut log = common::paper_log(out);
     let mut step = common::sample_step();
     let state = RigidState::default();
     let mode = common::sample_mode();
     let mut k = 0u64;
+    move || {
+        k += 1;
+        step.t_s = k as f64 * 1e-3;
+        log.step(black_box(&step), &state, k * 1000, mode, [false; 4])
+            .unwrap();
+    }
+}
+
+fn bench_into<W: std::io::Write>(c: &mut Criterion, name: &str, out: W) {
+    let mut one = stepper(out);
+    c.bench_function(name, |b| b.iter(&mut one));
+}
+
+/// As [`bench_into`], timed by the calling thread's CPU clock instead of the wall clock.
+fn bench_thread_cpu<W: std::io::Write>(c: &mut Criterion, name: &str, out: W) {
+    let mut one = stepper(out);
     c.bench_function(name, |b| {
         b.iter_custom(|iters| {
             let t0 = rt::thread_cpu_time_s();
             for _ in 0..iters {
-                k += 1;
-                step.t_s = k as f64 * 1e-3;
-                log.step(black_box(&step), &state, k * 1000, mode, [false; 4])
-                    .unwrap();
+                one();
             }
             std::time::Duration::from_secs_f64(rt::thread_cpu_time_s() - t0)
-        })
-    });
-}
-
-fn bench_into<W: std::io::Write>(c: &mut Criterion, name: &str, out: W) {
-    let mut log = common::paper_log(out);
-    let mut step = common::sample_step();
-    let state = RigidState::default();
-    let mode = common::sample_mode();
-    let mut k = 0u64;
-    c.bench_function(name, |b| {
-        b.iter(|| {
-            k += 1;
-            step.t_s = k as f64 * 1e-3;
-            log.step(black_box(&step), &state, k * 1000, mode, [false; 4])
-                .unwrap();
         })
     });
 }
