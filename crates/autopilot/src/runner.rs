@@ -657,6 +657,9 @@ pub fn run(scenario: &Scenario, options: &Options, shutdown: &Shutdown) -> anyho
     if options.mission.is_some() {
         computer.select_mission_on_arm();
     }
+    // Links open, logs started: what `sil up` waits for before it says "ready".
+    println!("{}", rt::process::AUTOPILOT_READY_LINE);
+    std::io::Write::flush(&mut std::io::stdout()).ok();
     let mut flight = FlightLoop {
         options,
         computer,

@@ -20,6 +20,10 @@ pub const PARENT_PID_ENV: &str = "FTQUAD_PARENT_PID";
 /// Set by `sil` to a CPU index: the child pins itself (and the threads it starts) to it.
 pub const CPU_ENV: &str = "FTQUAD_CPU";
 
+/// The line the autopilot prints on stdout once its sim and GCS links are open, just before its
+/// loop starts: what `sil up` waits for before it says the vehicle is ready.
+pub const AUTOPILOT_READY_LINE: &str = "autopilot: ready";
+
 /// What went wrong while starting.
 #[derive(Debug, thiserror::Error)]
 pub enum StartError {

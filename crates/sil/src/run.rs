@@ -754,37 +754,56 @@ pub(crate) fn start_plant_sim(
         })?,
         "plant-sim",
     );
-    let stdout = plant
-        .child_mut()
-        .and_then(|c| c.stdout.take())
-        .context("plant-sim stdout")?;
-    let (tx, rx) = std::sync::mpsc::channel::<String>();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if let Some(addr) = line.strip_prefix("plant-sim: listening on ") {
-                let _ = tx.send(addr.trim().to_string());
-            }
-        }
-    });
-    let addr = match rx.recv_timeout(Duration::from_secs(20)) {
-        Ok(addr) => addr,
-        // Its stdout closed: it exited, and its last log line says why (a busy port, a
-        // refused scenario).
-        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
-            let status = plant.child_mut().and_then(|c| c.wait().ok());
-            bail!(
-                "plant-sim stopped before it was listening ({}); its log:\n{}",
-                status.map_or_else(|| "status unknown".to_string(), |s| s.to_string()),
-                tail(plant_log, 20)
-            )
-        }
-        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => bail!(
-            "plant-sim did not report its address within 20 s; its log:\n{}",
-            tail(plant_log, 20)
-        ),
-    };
+    let addr = announced(
+        &mut plant,
+        "plant-sim",
+        "plant-sim: listening on ",
+        "listening",
+        plant_log,
+    )?;
     let addr = addr
         .parse()
         .with_context(|| format!("plant-sim reported `{addr}`"))?;
     Ok((plant, addr))
+}
+
+/// Waits up to 20 s for the line `PREFIX…` on the piped stdout of `child` (`name`, logging to
+/// `log`) and returns the rest of it; a child that exits first or stays silent is an error
+/// with the tail of its log (a busy port, a refused file), `doing` saying what it had not
+/// yet done.
+pub(crate) fn announced(
+    child: &mut ChildGuard,
+    name: &str,
+    prefix: &'static str,
+    doing: &str,
+    log: &Path,
+) -> anyhow::Result<String> {
+    let stdout = child
+        .child_mut()
+        .and_then(|c| c.stdout.take())
+        .with_context(|| format!("{name} stdout"))?;
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if let Some(rest) = line.strip_prefix(prefix) {
+                let _ = tx.send(rest.trim().to_string());
+            }
+        }
+    });
+    match rx.recv_timeout(Duration::from_secs(20)) {
+        Ok(rest) => Ok(rest),
+        // Its stdout closed: it exited, and its last log line says why.
+        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+            let status = child.child_mut().and_then(|c| c.wait().ok());
+            bail!(
+                "{name} stopped before it was {doing} ({}); its log:\n{}",
+                status.map_or_else(|| "status unknown".to_string(), |s| s.to_string()),
+                tail(log, 20)
+            )
+        }
+        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => bail!(
+            "{name} did not say it was {doing} within 20 s; its log:\n{}",
+            tail(log, 20)
+        ),
+    }
 }

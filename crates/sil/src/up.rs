@@ -214,7 +214,7 @@ pub fn main(args: &UpArgs) -> anyhow::Result<ExitCode> {
     }
     autopilot_cmd
         .stdin(Stdio::null())
-        .stdout(Stdio::null())
+        .stdout(Stdio::piped())
         .stderr(stderr_to(&autopilot_log)?);
     let mut autopilot = ChildGuard::new(
         autopilot_cmd
@@ -222,6 +222,15 @@ pub fn main(args: &UpArgs) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("starting {}", bins.autopilot.display()))?,
         "autopilot",
     );
+    // Ready only once the autopilot has opened its links (a busy GCS port stops it here, with
+    // its log, instead of after "ready").
+    crate::run::announced(
+        &mut autopilot,
+        "autopilot",
+        rt::process::AUTOPILOT_READY_LINE,
+        "ready (its links open)",
+        &autopilot_log,
+    )?;
 
     let links = if args.gcs.is_empty() {
         "udpout:127.0.0.1:14550 (QGroundControl, MAVProxy), udpout:127.0.0.1:14540 (MAVSDK)"

@@ -91,3 +91,32 @@ fn a_busy_sim_port_is_named_with_a_way_out() {
     );
     assert!(!err.contains("channel is empty"), "{err}");
 }
+
+#[test]
+fn a_busy_gcs_port_stops_sil_up_before_it_says_ready() {
+    // A GCS port another program holds: the autopilot cannot open its link. `sil up` used to
+    // print "ready" and only then the autopilot's error.
+    let holder = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let port = holder.local_addr().unwrap().port();
+    let dir = tempfile::tempdir().unwrap();
+    let log_dir = dir.path().display().to_string();
+    let gcs = format!("udpin:127.0.0.1:{port}");
+    let out = sil(&[
+        "up",
+        "--sim",
+        "udpin:127.0.0.1:0",
+        "--gcs",
+        &gcs,
+        "--log-dir",
+        &log_dir,
+    ]);
+    let err = refused(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(!stdout.contains("sil up: ready"), "ready said: {stdout}");
+    assert!(
+        err.contains("autopilot stopped before it was ready")
+            && err.contains(&gcs)
+            && err.contains("Address already in use"),
+        "{err}"
+    );
+}
