@@ -45,23 +45,17 @@ pub fn processes_mentioning(needle: &str) -> Vec<u32> {
     out
 }
 
-/// The sim times in column `t_s` of a CSV log, as written.
-pub fn times(path: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = header.iter().position(|h| *h == "t_s").unwrap();
-    lines
-        .map(|l| l.split(',').nth(col).unwrap().to_string())
-        .collect()
+/// The sim times in column `t_s` of a CSV log, as written (parsed exactly).
+pub fn times(path: &Path) -> Vec<f64> {
+    reliability::logs::Log::read(path).col("t_s")
 }
 
 /// Asserts that `times` are t_k = k dt for k = 0 … n − 1 exactly as the wire carries them
 /// (integer microseconds k · dt_us), in order, with none missing or repeated.
-pub fn assert_times_are_k_dt(times: &[String], dt_us: u64, n: usize, what: &str) {
+pub fn assert_times_are_k_dt(times: &[f64], dt_us: u64, n: usize, what: &str) {
     assert_eq!(times.len(), n, "{what}: {} rows, expected {n}", times.len());
-    for (k, t) in times.iter().enumerate() {
-        let v: f64 = t.parse().unwrap();
+    for (k, &v) in times.iter().enumerate() {
+        let t = v;
         let us = (v * 1e6).round() as u64;
         assert_eq!(
             us,
