@@ -2,7 +2,7 @@
 //! (DOBC, then plain backstepping, same scenario and gains), writes the report, prints the
 //! side-by-side table, and exits 2 when the scenario's pass criteria fail.
 
-use crate::closed_loop::run_in_process;
+use crate::closed_loop::run_in_process_with_progress;
 use crate::flight_logs::LogChoice;
 use crate::progress::SimProgress;
 use crate::report::{self, Report};
@@ -40,14 +40,16 @@ pub fn run_batch(scenario: &Scenario, out: &Path) -> anyhow::Result<Report> {
 
 /// [`run_batch`], keeping the per-step logs `logs` says.
 pub fn run_batch_with(scenario: &Scenario, out: &Path, logs: LogChoice) -> anyhow::Result<Report> {
-    // In-process flights have no per-step hook: the bar advances per flight.
+    // The bar follows the sim time of each flight in turn (a call every second of flight).
     let mut progress = SimProgress::new("batch", scenario.duration_s * LAWS.len() as f64);
     let mut done_s = 0.0;
     let runs: Vec<_> = LAWS
         .iter()
         .map(|&law| {
             tracing::info!(scenario = %scenario.name, law = law.name(), steps = scenario.steps, "running in process");
-            let record = run_in_process(scenario, law);
+            let before_s = done_s;
+            let record =
+                run_in_process_with_progress(scenario, law, &mut |t_s| progress.set(before_s + t_s));
             tracing::info!(law = law.name(), wall_s = %format!("{:.2}", record.wall_s), steps_per_s = %format!("{:.3e}", record.steps_per_s()), "run done");
             done_s += scenario.duration_s;
             progress.set(done_s);

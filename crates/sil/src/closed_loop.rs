@@ -377,9 +377,23 @@ pub fn simulate_with(
 /// Runs `closed_loop` for samples k = 0 … `steps` with φd, θd from `front` (the position loop)
 /// and ψd, hd from the scenario, and returns the record with its position samples.
 pub fn simulate_position(
+    closed_loop: ClosedLoop,
+    steps: u64,
+    front: PositionFrontEnd,
+) -> RunRecord {
+    simulate_position_with_progress(closed_loop, steps, front, &mut |_| {})
+}
+
+/// Steps between two calls of a flight's progress hook (1 s of flight at 1 kHz).
+pub const PROGRESS_EVERY_STEPS: u64 = 1000;
+
+/// [`simulate_position`], calling `progress` with the sim time every
+/// [`PROGRESS_EVERY_STEPS`] steps.
+fn simulate_position_with_progress(
     mut closed_loop: ClosedLoop,
     steps: u64,
     mut front: PositionFrontEnd,
+    progress: &mut dyn FnMut(f64),
 ) -> RunRecord {
     let law = closed_loop.controller().law();
     let n = usize::try_from(steps).map_or(0, |n| n.saturating_add(1));
@@ -395,6 +409,9 @@ pub fn simulate_position(
         if k < steps {
             closed_loop.advance();
         }
+        if k % PROGRESS_EVERY_STEPS == 0 {
+            progress(closed_loop.time_s());
+        }
     }
     RunRecord {
         law,
@@ -408,17 +425,43 @@ pub fn simulate_position(
 /// Scenarios with horizontal position references or waypoints fly the position loop
 /// ([`simulate_position`]); the others their attitude references ([`simulate`]).
 pub fn run_in_process(scenario: &Scenario, law: Law) -> RunRecord {
+    run_in_process_with_progress(scenario, law, &mut |_| {})
+}
+
+/// [`run_in_process`], calling `progress` with the sim time flown every
+/// [`PROGRESS_EVERY_STEPS`] steps (what `sil batch`'s progress bar follows).
+pub fn run_in_process_with_progress(
+    scenario: &Scenario,
+    law: Law,
+    progress: &mut dyn FnMut(f64),
+) -> RunRecord {
     if let Some(front) = PositionFrontEnd::for_scenario(scenario) {
-        return simulate_position(
+        return simulate_position_with_progress(
             ClosedLoop::for_scenario(scenario, law),
             scenario.steps,
             front,
+            progress,
         );
     }
     let reference = &scenario.reference;
-    simulate(
-        ClosedLoop::for_scenario(scenario, law),
+    let closed_loop = ClosedLoop::for_scenario(scenario, law);
+    let mut samples =
+        Vec::with_capacity(usize::try_from(scenario.steps).map_or(0, |n| n.saturating_add(1)));
+    let wall_s = simulate_with(
+        closed_loop,
         scenario.steps,
         |t| reference.eval(t),
-    )
+        |s| {
+            if samples.len() as u64 % PROGRESS_EVERY_STEPS == 0 {
+                progress(s.t_s);
+            }
+            samples.push(*s);
+        },
+    );
+    RunRecord {
+        law,
+        samples,
+        wall_s,
+        position: Vec::new(),
+    }
 }

@@ -30,6 +30,6 @@ pub mod steps_csv;
 pub mod sweep;
 pub mod up;
 
-pub use closed_loop::{ClosedLoop, run_in_process, simulate};
+pub use closed_loop::{ClosedLoop, run_in_process, run_in_process_with_progress, simulate};
 pub use record::{RunRecord, Sample};
 pub use report::{Report, compute_report, format_table, print_table, write_report};
