@@ -380,9 +380,8 @@ impl BlockingLink {
             && !self.spin.is_zero()
         {
             let spin_end = (Instant::now() + self.spin).min(deadline);
-            self.set_mode(true, None)?;
             loop {
-                if self.read_once()? {
+                if self.read_now()? {
                     return Ok(true);
                 }
                 if Instant::now() >= spin_end {
@@ -391,21 +390,77 @@ impl BlockingLink {
                 std::hint::spin_loop();
             }
         }
-        match deadline {
-            None => {
-                self.set_mode(true, None)?;
-                self.read_once()
+        let Some(deadline) = deadline else {
+            return self.read_now();
+        };
+        // The socket stays blocking with a read timeout; the timeout is set again only when
+        // the one in place is longer than the time left or less than half of it (a lockstep
+        // loop waits with the same timeout every step: one `setsockopt` per step was a fifth
+        // of the step's system calls). A wait cut short by a shorter timeout goes on.
+        loop {
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(false);
             }
-            Some(deadline) => {
-                let now = Instant::now();
-                if now >= deadline {
-                    return Ok(false);
+            // A zero read timeout means "forever" to the OS: keep at least 1 µs.
+            let remaining = (deadline - now).max(Duration::from_micros(1));
+            let timeout = match self.read_timeout {
+                Some(t) if t <= remaining && t * 2 >= remaining => t,
+                _ => remaining,
+            };
+            self.set_mode(false, Some(timeout))?;
+            if self.read_once()? {
+                return Ok(true);
+            }
+        }
+    }
+
+    /// One read that does not wait (`MSG_DONTWAIT`: the socket's own mode is left as it is, so
+    /// a poll between two blocking reads costs no mode switch); `false` if nothing was there.
+    fn read_now(&mut self) -> Result<bool, LinkError> {
+        use rustix::net::RecvFlags;
+        let buf = &mut self.rx[self.rx_end..];
+        let refused = |e: rustix::io::Errno| {
+            e == rustix::io::Errno::CONNREFUSED || e == rustix::io::Errno::CONNRESET
+        };
+        match &mut self.io {
+            Io::Udp { socket, source, .. } => {
+                match rustix::net::recvfrom(&*socket, buf, RecvFlags::DONTWAIT) {
+                    Ok((n, _, from)) => {
+                        *source = from.and_then(|a| SocketAddr::try_from(a).ok());
+                        self.rx_end += n;
+                        self.stats.reads += 1;
+                        Ok(true)
+                    }
+                    Err(e) if e == rustix::io::Errno::AGAIN || e == rustix::io::Errno::INTR => {
+                        Ok(false)
+                    }
+                    // ICMP "port unreachable" from an earlier send: not data, not fatal.
+                    Err(e) if refused(e) => Ok(false),
+                    Err(e) => Err(io_err(&self.endpoint, "recv")(e.into())),
                 }
-                // A zero read timeout means "forever" to the OS: keep at least 1 µs.
-                let remaining = (deadline - now).max(Duration::from_micros(1));
-                self.set_mode(false, Some(remaining))?;
-                self.read_once()
             }
+            Io::Tcp {
+                stream: Some(stream),
+                ..
+            } => match rustix::net::recv(&*stream, buf, RecvFlags::DONTWAIT) {
+                Ok((0, _)) => Err(LinkError::Closed {
+                    endpoint: self.endpoint.url.clone(),
+                }),
+                Ok((n, _)) => {
+                    self.rx_end += n;
+                    self.stats.reads += 1;
+                    Ok(true)
+                }
+                Err(e) if e == rustix::io::Errno::AGAIN || e == rustix::io::Errno::INTR => {
+                    Ok(false)
+                }
+                Err(e) if e == rustix::io::Errno::CONNRESET => Err(LinkError::Closed {
+                    endpoint: self.endpoint.url.clone(),
+                }),
+                Err(e) => Err(io_err(&self.endpoint, "recv")(e.into())),
+            },
+            Io::Tcp { stream: None, .. } => Ok(false),
         }
     }
 
