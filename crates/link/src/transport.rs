@@ -86,7 +86,7 @@ pub struct BlockingLink {
     rx_end: usize,
     in_garbage: bool,
     stats: LinkStats,
-    nonblocking: bool,
+    /// The socket's read timeout (it stays blocking: polls read with `MSG_DONTWAIT`).
     read_timeout: Option<Duration>,
     spin: Duration,
 }
@@ -196,7 +196,6 @@ impl BlockingLink {
             rx_end: 0,
             in_garbage: false,
             stats: LinkStats::default(),
-            nonblocking: false,
             read_timeout: None,
             spin: Duration::ZERO,
         })
@@ -256,7 +255,7 @@ impl BlockingLink {
                 stream: Some(stream),
                 ..
             } => {
-                let r = write_all_blocking(stream, &self.tx, &mut self.nonblocking);
+                let r = stream.write_all(&self.tx);
                 match r {
                     Ok(()) => Ok(true),
                     Err(e)
@@ -408,7 +407,7 @@ impl BlockingLink {
                 Some(t) if t <= remaining && t * 2 >= remaining => t,
                 _ => remaining,
             };
-            self.set_mode(false, Some(timeout))?;
+            self.set_read_timeout(Some(timeout))?;
             if self.read_once()? {
                 return Ok(true);
             }
@@ -507,19 +506,8 @@ impl BlockingLink {
         }
     }
 
-    fn set_mode(&mut self, nonblocking: bool, timeout: Option<Duration>) -> Result<(), LinkError> {
-        if self.nonblocking != nonblocking {
-            let r = match &self.io {
-                Io::Udp { socket, .. } => socket.set_nonblocking(nonblocking),
-                Io::Tcp {
-                    stream: Some(s), ..
-                } => s.set_nonblocking(nonblocking),
-                Io::Tcp { .. } => Ok(()),
-            };
-            r.map_err(io_err(&self.endpoint, "set_nonblocking"))?;
-            self.nonblocking = nonblocking;
-        }
-        if !nonblocking && self.read_timeout != timeout {
+    fn set_read_timeout(&mut self, timeout: Option<Duration>) -> Result<(), LinkError> {
+        if self.read_timeout != timeout {
             let r = match &self.io {
                 Io::Udp { socket, .. } => socket.set_read_timeout(timeout),
                 Io::Tcp {
@@ -555,7 +543,6 @@ impl BlockingLink {
                         .map_err(io_err(&self.endpoint, "set_nonblocking"))?;
                     *stream = Some(s);
                     *peer = Some(from);
-                    self.nonblocking = false;
                     self.read_timeout = None;
                     return Ok(true);
                 }
@@ -575,26 +562,6 @@ impl BlockingLink {
     pub fn wait_for_client(&mut self, timeout: Duration) -> Result<bool, LinkError> {
         self.accept(Some(Instant::now() + timeout))
     }
-}
-
-fn write_all_blocking(
-    stream: &mut TcpStream,
-    mut bytes: &[u8],
-    nonblocking: &mut bool,
-) -> io::Result<()> {
-    while !bytes.is_empty() {
-        match stream.write(bytes) {
-            Ok(0) => return Err(ErrorKind::WriteZero.into()),
-            Ok(n) => bytes = &bytes[n..],
-            Err(e) if e.kind() == ErrorKind::WouldBlock => {
-                stream.set_nonblocking(false)?;
-                *nonblocking = false;
-            }
-            Err(e) if e.kind() == ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
-    }
-    Ok(())
 }
 
 fn connect_with_retry(endpoint: &Endpoint, timeout: Duration) -> Result<TcpStream, LinkError> {

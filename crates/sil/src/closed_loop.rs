@@ -344,9 +344,24 @@ pub fn simulate(
     steps: u64,
     reference: impl FnMut(f64) -> Reference,
 ) -> RunRecord {
+    simulate_with_progress(closed_loop, steps, reference, &mut |_| {})
+}
+
+/// [`simulate`], calling `progress` with the time of every [`PROGRESS_EVERY_STEPS`]-th sample.
+fn simulate_with_progress(
+    closed_loop: ClosedLoop,
+    steps: u64,
+    reference: impl FnMut(f64) -> Reference,
+    progress: &mut dyn FnMut(f64),
+) -> RunRecord {
     let law = closed_loop.controller().law();
     let mut samples = Vec::with_capacity(usize::try_from(steps).map_or(0, |n| n.saturating_add(1)));
-    let wall_s = simulate_with(closed_loop, steps, reference, |s| samples.push(*s));
+    let wall_s = simulate_with(closed_loop, steps, reference, |s| {
+        if samples.len() as u64 % PROGRESS_EVERY_STEPS == 0 {
+            progress(s.t_s);
+        }
+        samples.push(*s);
+    });
     RunRecord {
         law,
         samples,
@@ -444,24 +459,10 @@ pub fn run_in_process_with_progress(
         );
     }
     let reference = &scenario.reference;
-    let closed_loop = ClosedLoop::for_scenario(scenario, law);
-    let mut samples =
-        Vec::with_capacity(usize::try_from(scenario.steps).map_or(0, |n| n.saturating_add(1)));
-    let wall_s = simulate_with(
-        closed_loop,
+    simulate_with_progress(
+        ClosedLoop::for_scenario(scenario, law),
         scenario.steps,
         |t| reference.eval(t),
-        |s| {
-            if samples.len() as u64 % PROGRESS_EVERY_STEPS == 0 {
-                progress(s.t_s);
-            }
-            samples.push(*s);
-        },
-    );
-    RunRecord {
-        law,
-        samples,
-        wall_s,
-        position: Vec::new(),
-    }
+        progress,
+    )
 }
