@@ -189,18 +189,19 @@ fn offboard_stream_lost_falls_back_to_hold_within_half_a_second() {
     let hold = gcs.wait_for(Duration::from_secs(2), |m| {
         mode(m).is_some_and(|m| (m.0, m.1) == (4, 3))
     });
-    // The timeout runs on the autopilot clock (a flight timer, sim time in lockstep): measure
-    // it there, from the telemetry's time stamps around the two events (50 Hz ATTITUDE: the
-    // measure is an upper bound, 20-40 ms coarse).
-    let (sent_ms, _) = clock_around(&gcs, last);
-    let (_, fired_ms) = clock_around(&gcs, text.at);
-    let delay_sim_ms = f64::from(fired_ms.unwrap() - sent_ms.unwrap());
     assert!(hold.is_some(), "not holding position in AUTO.LOITER");
     // It holds where the setpoints took it.
     let end = Instant::now() + Duration::from_secs(2);
     while Instant::now() < end {
         gcs.pump();
     }
+    // The timeout runs on the autopilot clock (a flight timer, sim time in lockstep): measure
+    // it there, from the telemetry's time stamps around the two events (50 Hz ATTITUDE: the
+    // measure is an upper bound, 20-40 ms coarse). Taken after the 2 s above, so the ATTITUDE
+    // that follows the failsafe's text has arrived (the mode's heartbeat can come first).
+    let (sent_ms, _) = clock_around(&gcs, last);
+    let (_, fired_ms) = clock_around(&gcs, text.at);
+    let delay_sim_ms = f64::from(fired_ms.unwrap() - sent_ms.unwrap());
     let alts: Vec<f64> = gcs.received[from..]
         .iter()
         .filter_map(|r| altitude_m(&r.message))
